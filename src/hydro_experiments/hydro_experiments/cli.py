@@ -1,0 +1,50 @@
+"""The ``hydro`` command line.
+
+Each command lives in :mod:`hydro_experiments.commands` as a module with
+``add_parser(subparsers)`` and ``run(args) -> int``. Library errors
+(:class:`~hydro_plant.errors.HydroError`) become ``error: ...`` on stderr and exit
+status 2; nothing else here turns exceptions into exit codes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from hydro_plant.errors import HydroError
+
+COMMANDS = ("design", "params")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every command's sub-parser."""
+    import importlib
+
+    parser = argparse.ArgumentParser(
+        prog="hydro",
+        description="hydro-servo: electro-hydraulic position servo drives (pump or valve) "
+                    "on a simulated plant or a real rig, and their results.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name in COMMANDS:
+        module = importlib.import_module(f"hydro_experiments.commands.{name}")
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``hydro``."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args) or 0)
+    except HydroError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
