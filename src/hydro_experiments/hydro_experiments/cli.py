@@ -9,6 +9,7 @@ status 2; nothing else here turns exceptions into exit codes.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from collections.abc import Sequence
 
@@ -17,11 +18,19 @@ from hydro_plant.errors import HydroError
 COMMANDS = ("design", "params")
 
 
+class _Parser(argparse.ArgumentParser):
+    """Takes values that start with a minus and a digit (``--poles -31.4,-600,-700``)."""
+
+    def __init__(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(r"^-\.?\d")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every command's sub-parser."""
     import importlib
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="hydro",
         description="hydro-servo: electro-hydraulic position servo drives (pump or valve) "
                     "on a simulated plant or a real rig, and their results.")

@@ -6,7 +6,9 @@ flow sources:
 
 * **pump circuit** (section 3.2): pumps 1 and 2 as speed sources with linear leakage,
   Eqs. (3.15)-(3.17); check valves from the tank into both lines (cavitation guard,
-  Figure 3-2); optionally a first-order servomotor speed lag (as 6.3 recommends).
+  Figure 3-2), ideal: a line never falls below minus their cracking pressure, the
+  check valve supplying whatever flow that takes; optionally a first-order servomotor
+  speed lag (as 6.3 recommends).
 * **valve circuit** (section 3.3): the four orifices of a zero-lapped valve, Eq. (3.66),
   each ``q = K_v u sqrt(dp)`` with the sign of the pressure drop (flow may reverse) and
   a laminar region below ``laminar_transition_MPa`` that keeps the square root's slope
@@ -15,8 +17,8 @@ flow sources:
   (about 70 Hz, Figure 3-3).
 
 Both have stroke end stops (stiff contact spring-damper) and optional Coulomb/Stribeck
-friction with a Karnopp stick band (the stick-slip of 5.1.2). Pressures do not fall
-below the vapour pressure (``P_MIN``, gauge).
+friction with a Karnopp stick band (the stick-slip of 5.1.2). Pressures in the valve
+circuit do not fall below the vapour pressure (``P_MIN``, gauge).
 
 State rows have ``N_STATES`` entries, in the thesis' units (mm, mm/s, MPa, rev/s, V)::
 
@@ -93,8 +95,7 @@ class ModelCoefficients(NamedTuple):
     c_eb: float
     motor_tau: float  #: servomotor lag [s], 0 = ideal
     max_speed: float  #: [rev/s]
-    check_crack: float  #: [MPa]
-    check_k: float  #: [mm^3/(s MPa)]
+    check_crack: float  #: check valve cracking pressure [MPa]
     kv: float  #: K_v [mm^3/(s V sqrt(MPa))]
     laminar_dp: float  #: [MPa]
     max_spool: float  #: [V]
@@ -159,7 +160,7 @@ def model_coefficients(params: RigParams, mode: str, *, supply_dynamic: bool = T
         c_ea=pc.external_leakage_a_mm3_per_s_MPa, c_eb=pc.external_leakage_b_mm3_per_s_MPa,
         motor_tau=0.0 if ideal_actuators else pc.motor_time_constant_s,
         max_speed=pc.max_speed_rpm / 60.0,
-        check_crack=pc.check_valve_cracking_MPa, check_k=pc.check_valve_conductance_mm3_per_s_MPa,
+        check_crack=pc.check_valve_cracking_MPa,
         kv=vc.flow_gain_mm3_per_s_V_sqrtMPa, laminar_dp=vc.laminar_transition_MPa,
         max_spool=vc.max_command_V,
         spool_omega=0.0 if ideal_actuators else 2.0 * math.pi * vc.spool_bandwidth_Hz,
@@ -196,19 +197,13 @@ def orifice_flows(spool: float, pa: float, pb: float, ps: float,
 
 
 @njit(cache=True)
-def _check_valve(p: float, c: ModelCoefficients) -> float:
-    """Flow from the tank into a line whose pressure is below -cracking [mm^3/s]."""
-    return c.check_k * max(-c.check_crack - p, 0.0)
-
-
-@njit(cache=True)
 def pump_flows(pa: float, pb: float, n1: float, n2: float,
                c: ModelCoefficients) -> tuple[float, float]:
-    """Flow into chamber A and out of chamber B [mm^3/s], Eqs. (3.15)-(3.17) + check valves."""
+    """Flow into chamber A and out of chamber B [mm^3/s], Eqs. (3.15)-(3.17)."""
     q_p2a = c.displacement * n2 - c.c_i * (pa - pb) - c.c_ea * pa  # (3.15)
     q_p2b = c.displacement * n2 - c.c_i * (pa - pb) + c.c_eb * pb  # (3.16)
     q_p1a = c.displacement * n1 - c.c_i * pa - c.c_ea * pa  # (3.17)
-    return q_p1a + q_p2a + _check_valve(pa, c), q_p2b - _check_valve(pb, c)
+    return q_p1a + q_p2a, q_p2b
 
 
 @njit(cache=True)
@@ -293,10 +288,15 @@ def rig_rhs(X: Array, U: Array, c: ModelCoefficients, out: Array) -> None:
 
 @njit(cache=True)
 def _hold_algebraic(X: Array, U: Array, c: ModelCoefficients) -> None:
-    """Vapour-pressure floor; ideal actuators follow their command exactly."""
+    """Pressure floors; ideal actuators follow their command exactly.
+
+    Pump circuit: the check valves refill a line that would fall below -cracking
+    (Figure 3-2). Valve circuit: cavitation holds pressures at the vapour pressure.
+    """
+    floor = -c.check_crack if c.circuit == PUMP else P_MIN
     for i in range(X.shape[0]):
-        X[i, 2] = max(X[i, 2], P_MIN)
-        X[i, 3] = max(X[i, 3], P_MIN)
+        X[i, 2] = max(X[i, 2], floor)
+        X[i, 3] = max(X[i, 3], floor)
         if c.circuit == PUMP:
             if c.motor_tau == 0.0:
                 X[i, 5] = U[0]
@@ -350,7 +350,7 @@ def stable_substeps(c: ModelCoefficients, dt: float, *, minimum: int = 4) -> int
 
     Estimates the fastest eigenvalue among the hydraulic stiffness at the smallest
     chamber volume, the end stops, the check valves, the orifices in their laminar
-    region at full opening, the relief valve and the spool/motor dynamics, and keeps
+    region at full opening, the relief valve, leakage and the spool/motor dynamics, keeping
     ``|lambda h|`` below 2 (RK4 is stable to about 2.8 on both axes).
     """
     v_min = min(c.volume_a0 - c.area_a * c.x0, c.volume_b0 - c.area_b * (c.stroke - c.x0))
@@ -360,7 +360,7 @@ def stable_substeps(c: ModelCoefficients, dt: float, *, minimum: int = 4) -> int
         1.0 / STICK_TIME_CONSTANT,
     ]
     if c.circuit == PUMP:
-        rates.append(c.bulk * (c.check_k + 2 * c.c_i + 2 * c.c_ea) / v_min)
+        rates.append(c.bulk * (2 * c.c_i + 2 * c.c_ea) / v_min)
         if c.motor_tau > 0:
             rates.append(1.0 / c.motor_tau)
     else:

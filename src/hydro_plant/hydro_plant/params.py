@@ -178,10 +178,8 @@ class PumpCircuit(_Section):
                                       ge=0, le=1)
     drive_command_rpm_per_V: float = _p(300.0, "servo drive analog speed command scale "
                                         "(10 V = 3000 rpm rated speed)", gt=0)
-    check_valve_cracking_MPa: float = _p(0.05, "check valves tank -> lines open below -cracking",
-                                         ge=0)
-    check_valve_conductance_mm3_per_s_MPa: float = _p(1.0e5, "check valve flow per MPa beyond "
-                                                      "cracking", gt=0)
+    check_valve_cracking_MPa: float = _p(0.05, "check valves tank -> lines: no line falls below "
+                                         "-cracking", ge=0, le=0.1)
 
 
 @dataclass(frozen=True)
