@@ -137,3 +137,13 @@ def test_second_order_tf_equals_third_order_when_c_aext_is_added() -> None:
     _, h3 = signal.freqresp(linear.pump_velocity_tf_3rd(ext), w)
     _, h2 = signal.freqresp(linear.pump_velocity_tf_2nd(ext), w)
     assert_allclose(h3, h2, rtol=1e-6)
+
+
+def test_thesis_input_matrix_of_4_5_entry_by_entry() -> None:
+    _, B = linear.pump_state_space_4th(P)
+    a = linear.pump_analysis(P)
+    pc, E, g = P.pump_circuit, P.oil.bulk_modulus_MPa, P.cylinder.gamma
+    dp, va, vb = pc.displacement_mm3_per_rev, pc.volume_a_mm3, pc.volume_b_mm3
+    assert_allclose(B, [[0, 0], [0, 0],
+                        [g * dp * E / va, dp * a.psi * (a.beta + 1) * E / va],
+                        [-dp * E / vb, -dp * a.psi * E / vb]], rtol=1e-12)

@@ -5,6 +5,13 @@ The gains come from :func:`scipy.signal.place_poles` on the models of
 drive one per direction, on (4.22) (extension) and (4.47) (retraction), linearised at a
 supply pressure and spool position. The default poles are those of the thesis,
 ``[-2 pi f_bw, -600, -700]`` (4.37): the first one dominates and sets the bandwidth.
+
+The thesis places the poles of the continuous model and runs the gains at 1 kHz. With
+poles at -600 and -700 rad/s (0.6-0.7 of the sample rate in rad) the sampled loop is
+slower than designed: at 10 Hz the 63.2 % time is 1.32 T against 1.20 T of (4.24).
+``sample_time`` designs for the sampled loop instead: the poles ``exp(p dt)`` are
+placed on the zero-order-hold model (:func:`scipy.signal.cont2discrete`), so the loop
+at that rate has exactly the requested (continuous-equivalent) poles.
 """
 
 from __future__ import annotations
@@ -102,9 +109,20 @@ class DirectionDesign:
         return closed_loop_position_tf(self.A, self.B, self.K)
 
 
-def _direction(A: Array, B: Array, poles: Sequence[complex]) -> DirectionDesign:
-    K = place(A, B, poles)
-    return DirectionDesign(A=A, B=B, K=K, closed_loop_poles=np.linalg.eigvals(A - B @ K))
+def _direction(A: Array, B: Array, poles: Sequence[complex],
+               sample_time: float | None = None) -> DirectionDesign:
+    """Gain on (A, B); with ``sample_time`` for the ZOH-sampled loop (poles exp(p dt))."""
+    if sample_time is None:
+        K = place(A, B, poles)
+        return DirectionDesign(A=A, B=B, K=K, closed_loop_poles=np.linalg.eigvals(A - B @ K))
+    if not (math.isfinite(sample_time) and sample_time > 0):
+        raise DesignError(f"sample_time = {sample_time!r} s is out of range (allowed: > 0)")
+    p = validate_poles(poles)
+    Ad, Bd, *_ = signal.cont2discrete((A, B, np.eye(3), np.zeros((3, 1))), sample_time,
+                                      method="zoh")
+    K = np.asarray(signal.place_poles(Ad, Bd, np.exp(p * sample_time)).gain_matrix, dtype=float)
+    z = np.linalg.eigvals(Ad - Bd @ K)
+    return DirectionDesign(A=A, B=B, K=K, closed_loop_poles=np.log(z.astype(complex)) / sample_time)
 
 
 @dataclass(frozen=True)
@@ -143,7 +161,8 @@ def _poles(bandwidth_hz: float, poles: Sequence[complex] | None) -> NDArray[np.c
 
 
 def design_pump(params: RigParams, *, bandwidth_hz: float,
-                poles: Sequence[complex] | None = None) -> PumpDesign:
+                poles: Sequence[complex] | None = None,
+                sample_time: float | None = None) -> PumpDesign:
     """Pole placement for the pump drive on (4.11).
 
     Parameters
@@ -152,11 +171,15 @@ def design_pump(params: RigParams, *, bandwidth_hz: float,
         Design bandwidth; sets the dominant pole ``-2 pi f`` when ``poles`` is None.
     poles
         Explicit desired poles [rad/s] (overrides the bandwidth's defaults).
+    sample_time
+        Design for the loop sampled at this period [s] (see the module docstring);
+        ``None`` places the continuous model's poles, as the thesis.
     """
     desired = _poles(bandwidth_hz, poles)
     A, B = pump_state_space_3rd(params)
     return PumpDesign(bandwidth_hz=float(bandwidth_hz), desired_poles=desired,
-                      feedback=_direction(A, B, desired), analysis=pump_analysis(params),
+                      feedback=_direction(A, B, desired, sample_time),
+                      analysis=pump_analysis(params),
                       velocity_tf_3rd=pump_velocity_tf_3rd(params),
                       velocity_tf_reduced=pump_velocity_tf_2nd(params))
 
@@ -164,15 +187,19 @@ def design_pump(params: RigParams, *, bandwidth_hz: float,
 def design_valve(params: RigParams, *, bandwidth_hz: float,
                  poles: Sequence[complex] | None = None,
                  supply_pressure: float = DEFAULT_SUPPLY_PRESSURE,
-                 spool_position: float = DEFAULT_SPOOL_POSITION) -> ValveDesign:
-    """Pole placement for the valve drive on (4.22) and (4.47), the same poles for both."""
+                 spool_position: float = DEFAULT_SPOOL_POSITION,
+                 sample_time: float | None = None) -> ValveDesign:
+    """Pole placement for the valve drive on (4.22) and (4.47), the same poles for both.
+
+    ``sample_time`` as in :func:`design_pump`.
+    """
     desired = _poles(bandwidth_hz, poles)
     coeffs = valve_coefficients(params, supply_pressure, spool_position)
     mech = mech_of(params, "valve")
     designs, chars, tf3, tf2 = {}, {}, {}, {}
     for direction in ("extension", "retraction"):
         A, B = valve_state_space_3rd(params, supply_pressure, spool_position, direction)
-        designs[direction] = _direction(A, B, desired)
+        designs[direction] = _direction(A, B, desired, sample_time)
         _, kp = coeffs.gains(direction)
         chars[direction] = second_order_characteristics(
             mech, valve_equivalent_leakage(mech.gamma, mech.alpha, mech.phi_high, kp))

@@ -15,7 +15,7 @@ from collections.abc import Sequence
 
 from hydro_plant.errors import HydroError
 
-COMMANDS = ("design", "params")
+COMMANDS = ("bag", "design", "params", "simulate")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -253,8 +253,18 @@ def pump_steady_pressures(p_sum: float, gamma: float,
     return (p_sum + p_static) / (gamma + 1), (gamma * p_sum - p_static) / (gamma + 1)
 
 
-def pump_state_space_4th(params: RigParams) -> tuple[Array, Array]:
-    """The 4th-order pump model, Eq. (4.5): states [x, x_dot, p_A, p_B], inputs [n2, p_sum].
+def pump_state_space_4th(params: RigParams, *, inputs: str = "thesis") -> tuple[Array, Array]:
+    """The 4th-order pump model, Eq. (4.5): states [x, x_dot, p_A, p_B].
+
+    Parameters
+    ----------
+    inputs
+        ``"thesis"``: inputs ``[n2, p_sum]`` as (4.4)-(4.5), the pump law's dynamic speed
+        of pump 2 and the pressure-sum set point (with n1 = (gamma-1) n2 (3.4) and the
+        offsets n2o = Psi p_sum, n1o = beta n2o (3.37)-(3.39) folded in).
+        ``"speeds"``: inputs ``[n1, n2]``, the total speeds of both pumps [rev/s], the
+        same continuity equations (3.41), (3.43) before the pump law is substituted —
+        what an estimator on a rig, which knows the speeds it commands, uses.
 
     The chamber volumes are constant (those at the initial position); the static load
     (gravity) is not part of it, as in the thesis ("not included in the dynamic
@@ -267,7 +277,6 @@ def pump_state_space_4th(params: RigParams) -> tuple[Array, Array]:
     """
     mech = _mech(params, "pump")
     ci, cea, ceb = _pump_leakages(params)
-    an = pump_analysis(params)
     dp = params.pump_circuit.displacement_mm3_per_rev
     g, E, va, vb, ab, m = mech.gamma, mech.bulk, mech.volume_a, mech.volume_b, mech.area_b, mech.m
     A = np.array([
@@ -276,13 +285,17 @@ def pump_state_space_4th(params: RigParams) -> tuple[Array, Array]:
         [0.0, -g * ab * E / va, -(2 * ci + 2 * cea) * E / va, ci * E / va],
         [0.0, ab * E / vb, ci * E / vb, -(ci + ceb) * E / vb],
     ])
-    B = np.array([
-        [0.0, 0.0],
-        [0.0, 0.0],
-        [g * dp * E / va, dp * an.psi * (an.beta + 1) * E / va],
-        [-dp * E / vb, -dp * an.psi * E / vb],  # E/V_B, not E/V_A as (4.3) prints
-    ])
-    return A, B
+    # (3.43): both pumps deliver into A; (3.41): pump 2 draws from B
+    B_speeds = np.array([[0.0, 0.0], [0.0, 0.0], [dp * E / va, dp * E / va], [0.0, -dp * E / vb]])
+    if inputs == "speeds":
+        return A, B_speeds
+    if inputs != "thesis":
+        raise ParameterError(f"inputs = {inputs!r} is not allowed (allowed: thesis, speeds)")
+    an = pump_analysis(params)
+    # [n1, n2] = T [n2_dynamic, p_sum]; gives (4.5)'s B: gamma D_P E / V_A, D_P Psi (beta+1) E/V_A,
+    # -D_P E / V_B, -D_P Psi E / V_B (the p_B row divides by V_B, not V_A as (4.3) prints)
+    T = np.array([[g - 1.0, an.beta * an.psi], [1.0, an.psi]])
+    return A, B_speeds @ T
 
 
 def pump_state_space_3rd(params: RigParams, *, phi: float | None = None) -> tuple[Array, Array]:

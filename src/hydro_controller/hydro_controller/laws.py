@@ -1,0 +1,245 @@
+"""Control laws of both drives: what the controller does every sample.
+
+Pump drive (4.3, 3.2.1): the position loop's state feedback gives pump 2's dynamic
+speed ``n2 = -K [x - x_ref, x_dot, p_L]``, pump 1 follows with ``n1 = (gamma - 1) n2``
+(3.4); the open-loop pressure loop adds the offset speeds of (3.32) and (3.36), which
+are ``n2o = Psi p_sum`` and ``n1o = beta n2o`` (3.37)-(3.39) when the static load is
+zero. ``p_L`` is the *dynamic* load pressure, ``gamma p_A - p_B`` less the static
+load pressure ``m g / A_B`` (3.25) that the weight of a vertical load needs.
+
+Valve drive (4.4): ``u_k = -K_ext e`` when ``u_{k-1} >= 0``, ``-K_ret e`` otherwise
+(4.69). An optional dead band (the remedy 5.3 suggests for the chattering around zero
+of Figure 5-13) adds hysteresis to that switch (the gain set changes only when the
+previous command leaves ``+-dead_band``) and holds commands inside it at 0 V.
+
+Actuator limits saturate (pump speeds at their maximum, keeping n1 = (gamma-1) n2 so
+the pressure loop is not upset; the spool command at +-10 V) and are counted.
+
+Open loop: the reference is a drive voltage — the servo drive's speed command for
+pump 2 (pump 1 follows by (3.4), the offsets still pressurise), or the spool command.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hydro_controller.design import (
+    DEFAULT_SPOOL_POSITION,
+    DEFAULT_SUPPLY_PRESSURE,
+    design_pump,
+    design_valve,
+)
+from hydro_plant.errors import ParameterError
+from hydro_plant.linear import pump_offset_speeds
+from hydro_plant.params import RigParams
+
+__all__ = ["PumpLaw", "ValveLaw", "LawConfig", "LawStatus", "make_law"]
+
+Array = NDArray[np.float64]
+LAWS = ("state_feedback", "proportional", "open_loop")
+DESIGNS = ("continuous", "sampled")
+
+
+@dataclass(frozen=True)
+class LawConfig:
+    """Settings of a drive's control law (validated when built).
+
+    Attributes
+    ----------
+    law : str
+        ``state_feedback`` (the thesis' design), ``proportional`` (``K = [k_p, 0, 0]``,
+        the friction test of 5.1.2), or ``open_loop`` (reference is a drive voltage).
+    bandwidth_hz : float
+        Design bandwidth (dominant pole -2 pi f).
+    poles : tuple of complex, optional
+        Explicit desired poles [rad/s].
+    proportional_gain : float
+        ``k_p`` [rev/(s mm)] (pump) or [V/mm] (valve) for the proportional law.
+    p_sum : float
+        Pump drive: chamber pressure sum set point [MPa].
+    static_load_compensation : bool
+        Include the static load pressure in the offsets and in p_L (3.32), (3.36).
+    supply_pressure, spool_position : float
+        Valve drive: linearisation point of the design [MPa], [V].
+    dead_band : float
+        Valve drive: switching hysteresis and zero band [V]; 0 = the thesis' switch.
+    design : str
+        ``continuous``: gains for the continuous model (the thesis, its tables);
+        ``sampled``: gains for the loop sampled at ``sample_time`` (see
+        :mod:`hydro_controller.design`).
+    sample_time : float
+        Control period [s].
+    """
+
+    law: str = "state_feedback"
+    bandwidth_hz: float = 5.0
+    poles: tuple[complex, ...] | None = None
+    proportional_gain: float = 1.0
+    p_sum: float = 12.0
+    static_load_compensation: bool = True
+    supply_pressure: float = DEFAULT_SUPPLY_PRESSURE
+    spool_position: float = DEFAULT_SPOOL_POSITION
+    dead_band: float = 0.0
+    design: str = "continuous"
+    sample_time: float = 1e-3
+
+    def __post_init__(self) -> None:
+        if self.design not in DESIGNS:
+            raise ParameterError(f"design = {self.design!r} is not allowed "
+                                 f"(allowed: {', '.join(DESIGNS)})")
+        if not (math.isfinite(self.sample_time) and 0 < self.sample_time <= 0.1):
+            raise ParameterError(f"sample_time = {self.sample_time!r} s is out of range "
+                                 f"(allowed: > 0 to 0.1)")
+        if self.law not in LAWS:
+            raise ParameterError(f"law = {self.law!r} is not allowed (allowed: {', '.join(LAWS)})")
+        if not (math.isfinite(self.bandwidth_hz) and self.bandwidth_hz > 0):
+            raise ParameterError(f"bandwidth = {self.bandwidth_hz!r} Hz is out of range "
+                                 f"(allowed: > 0)")
+        if not (math.isfinite(self.p_sum) and 0 <= self.p_sum <= 40):
+            raise ParameterError(f"p_sum = {self.p_sum!r} MPa is out of range "
+                                 f"(allowed: 0 to 40)")
+        if not (math.isfinite(self.dead_band) and 0 <= self.dead_band <= 1):
+            raise ParameterError(f"dead_band = {self.dead_band!r} V is out of range "
+                                 f"(allowed: 0 to 1)")
+        if not math.isfinite(self.proportional_gain):
+            raise ParameterError(f"proportional_gain = {self.proportional_gain!r} is not finite")
+
+
+@dataclass
+class LawStatus:
+    """Counters a controller node publishes on diagnostics."""
+
+    steps: int = 0
+    saturated: int = 0  #: samples with an actuator at its limit
+    switches: int = 0  #: valve: gain-set changes
+
+
+class PumpLaw:
+    """Pump drive: [n1, n2] total speeds [rev/s] from the reference and the estimate.
+
+    Parameters
+    ----------
+    params
+        Rig parameters.
+    K : (3,) array
+        Gains on ``[x - x_ref, x_dot, p_L]`` [rev/(s mm), rev/(s mm/s), rev/(s MPa)].
+    config
+        Law settings (p_sum, static load compensation, open loop).
+    """
+
+    def __init__(self, params: RigParams, K: Sequence[float], config: LawConfig) -> None:
+        self.config = config
+        self.K = np.asarray(K, dtype=float).reshape(3)
+        self.gamma = params.cylinder.gamma
+        self.p_static = params.static_load_pressure_MPa if config.static_load_compensation else 0.0
+        self.n1o, self.n2o = pump_offset_speeds(params, config.p_sum, p_static=self.p_static)
+        self.max_speed = params.pump_circuit.max_speed_rpm / 60.0
+        self.volt_to_speed = params.pump_circuit.drive_command_rpm_per_V / 60.0
+        lo1, hi1 = sorted(((-self.max_speed - self.n1o) / (self.gamma - 1),
+                           (self.max_speed - self.n1o) / (self.gamma - 1)))
+        self._n2_range = (max(-self.max_speed - self.n2o, lo1), min(self.max_speed - self.n2o, hi1))
+        self.status = LawStatus()
+        self.output = np.zeros(2)
+
+    def command(self, reference: float, x: float, v: float, p_a: float, p_b: float) -> Array:
+        """Total pump speeds ``[n1, n2]`` [rev/s] (reused array: copy to keep).
+
+        ``reference`` is x_ref [mm] (closed loop) or the drive voltage [V] (open loop).
+        """
+        status = self.status
+        status.steps += 1
+        if self.config.law == "open_loop":
+            n2 = reference * self.volt_to_speed
+        else:
+            p_load = self.gamma * p_a - p_b - self.p_static
+            K = self.K
+            n2 = -(K[0] * (x - reference) + K[1] * v + K[2] * p_load)  # (4.27)
+        lo, hi = self._n2_range
+        if n2 < lo or n2 > hi or not math.isfinite(n2):
+            status.saturated += 1
+            n2 = min(max(n2, lo), hi) if math.isfinite(n2) else 0.0
+        self.output[0] = (self.gamma - 1.0) * n2 + self.n1o  # (3.4) + (3.36)
+        self.output[1] = n2 + self.n2o  # + (3.32)
+        return self.output
+
+
+class ValveLaw:
+    """Valve drive: the spool command [V] with extension/retraction gain sets (4.69).
+
+    Parameters
+    ----------
+    params
+        Rig parameters.
+    K_ext, K_ret : (3,) arrays
+        Gains [V/mm, V/(mm/s), V/MPa].
+    config
+        Law settings (dead band, open loop).
+    """
+
+    def __init__(self, params: RigParams, K_ext: Sequence[float], K_ret: Sequence[float],
+                 config: LawConfig) -> None:
+        self.config = config
+        self.K_ext = np.asarray(K_ext, dtype=float).reshape(3)
+        self.K_ret = np.asarray(K_ret, dtype=float).reshape(3)
+        self.gamma = params.cylinder.gamma
+        self.p_static = params.static_load_pressure_MPa if config.static_load_compensation else 0.0
+        self.max_command = params.valve_circuit.max_command_V
+        self.dead_band = config.dead_band
+        self.extending = True  # gain set in use; u_{-1} = 0 >= 0 selects K_ext
+        self.previous = 0.0
+        self.status = LawStatus()
+
+    def command(self, reference: float, x: float, v: float, p_a: float, p_b: float) -> float:
+        """Spool command [V]; ``reference`` is x_ref [mm] or, open loop, the command [V]."""
+        status = self.status
+        status.steps += 1
+        if self.config.law == "open_loop":
+            u = reference
+        else:
+            db = self.dead_band
+            if self.extending and self.previous < -db:  # (4.69) with hysteresis
+                self.extending = False
+                status.switches += 1
+            elif not self.extending and self.previous >= db:
+                self.extending = True
+                status.switches += 1
+            K = self.K_ext if self.extending else self.K_ret
+            e = x - reference
+            u = -(K[0] * e + K[1] * v + K[2] * (self.gamma * p_a - p_b - self.p_static))
+            self.previous = u
+            if abs(u) < db:
+                u = 0.0
+        if not math.isfinite(u):
+            status.saturated += 1
+            u = 0.0
+        elif abs(u) > self.max_command:
+            status.saturated += 1
+            u = math.copysign(self.max_command, u)
+        return u
+
+
+def make_law(params: RigParams, mode: str, config: LawConfig | None = None) -> PumpLaw | ValveLaw:
+    """The control law of a drive, with gains designed from the parameters."""
+    config = config or LawConfig()
+    dt = config.sample_time if config.design == "sampled" else None
+    if mode == "pump":
+        if config.law == "proportional":
+            K = [config.proportional_gain, 0.0, 0.0]
+        else:
+            K = design_pump(params, bandwidth_hz=config.bandwidth_hz, poles=config.poles,
+                            sample_time=dt).K[0]
+        return PumpLaw(params, K, config)
+    if mode == "valve":
+        if config.law == "proportional":
+            K = [config.proportional_gain, 0.0, 0.0]
+            return ValveLaw(params, K, K, config)
+        d = design_valve(params, bandwidth_hz=config.bandwidth_hz, poles=config.poles,
+                         supply_pressure=config.supply_pressure,
+                         spool_position=config.spool_position, sample_time=dt)
+        return ValveLaw(params, d.extension.K[0], d.retraction.K[0], config)
+    raise ParameterError(f"mode = {mode!r} is not allowed (allowed: pump, valve)")

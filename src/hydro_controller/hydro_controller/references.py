@@ -1,0 +1,165 @@
+"""Reference signals of the thesis' tests (5.1.2, 5.2-5.4), as functions of time.
+
+Position references are in mm, drive references (open loop) in V. Every signal is a
+frozen dataclass, validated when built; calling it with a time or an array of times
+[s] gives the value(s). The offline simulator evaluates whole arrays; the reference
+node evaluates one sample at a time — the same formula either way.
+
+* ``step``: square wave ``offset +- amplitude`` at ``frequency`` (5.2: 10 mm, 0.5 Hz,
+  around 50 mm, so each edge after the first is a 20 mm step); the first half period
+  is at ``offset + amplitude``.
+* ``sine``: ``offset + amplitude sin(2 pi f t)``.
+* ``chirp``: constant amplitude, frequency linear from f0 to f1 over ``duration``
+  (:func:`scipy.signal.chirp`; 5.4.3: 4 mm, 0.1 -> 10 Hz, 100 s); after ``duration``
+  it holds ``offset``.
+* ``decaying_sweep``: ``amplitude exp(-t/tau) sin(phase)``, frequency linear from f0
+  down to f1 over ``duration`` (5.4.2: 10 V, tau 13.77 s, 10 -> 0.1 Hz, 70 s).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import signal
+
+from hydro_plant.errors import ParameterError
+
+__all__ = ["Reference", "KINDS", "thesis_reference"]
+
+KINDS = ("step", "sine", "chirp", "decaying_sweep", "constant")
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A reference signal (see the module docstring for the kinds).
+
+    Attributes
+    ----------
+    kind : str
+        One of ``KINDS``.
+    amplitude : float
+        [mm] or [V].
+    offset : float
+        [mm] or [V].
+    frequency : float
+        step, sine [Hz].
+    f0, f1 : float
+        chirp / decaying sweep start and end frequency [Hz].
+    duration : float
+        chirp / decaying sweep sweep time [s].
+    tau : float
+        decaying sweep amplitude time constant [s].
+    unit : str
+        ``"mm"`` (position reference) or ``"V"`` (open-loop drive reference).
+    """
+
+    kind: str
+    amplitude: float = 0.0
+    offset: float = 0.0
+    frequency: float = 0.5
+    f0: float = 0.1
+    f1: float = 10.0
+    duration: float = 100.0
+    tau: float = math.inf
+    unit: str = "mm"
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ParameterError(f"reference kind = {self.kind!r} is not allowed "
+                                 f"(allowed: {', '.join(KINDS)})")
+        if self.unit not in ("mm", "V"):
+            raise ParameterError(f"reference unit = {self.unit!r} (allowed: mm, V)")
+        for name in ("amplitude", "offset", "frequency", "f0", "f1", "duration"):
+            if not math.isfinite(getattr(self, name)):
+                raise ParameterError(f"reference {name} = {getattr(self, name)!r} is not finite")
+        if self.amplitude < 0:
+            raise ParameterError(f"reference amplitude = {self.amplitude!r} is out of range "
+                                 f"(allowed: >= 0)")
+        if self.kind in ("step", "sine") and not self.frequency > 0:
+            raise ParameterError(f"reference frequency = {self.frequency!r} Hz is out of range "
+                                 f"(allowed: > 0)")
+        if self.kind in ("chirp", "decaying_sweep"):
+            if not (self.f0 > 0 and self.f1 > 0):
+                raise ParameterError(f"reference f0 = {self.f0!r}, f1 = {self.f1!r} Hz are out "
+                                     f"of range (allowed: > 0)")
+            if not self.duration > 0:
+                raise ParameterError(f"reference duration = {self.duration!r} s is out of range "
+                                     f"(allowed: > 0)")
+        if not self.tau > 0:
+            raise ParameterError(f"reference tau = {self.tau!r} s is out of range (allowed: > 0)")
+
+    def __call__(self, t: ArrayLike) -> NDArray[np.float64]:
+        t = np.asarray(t, dtype=float)
+        a, k = self.amplitude, self.kind
+        if k == "constant":
+            return np.full_like(t, self.offset)
+        if k == "step":
+            high = np.mod(t * self.frequency, 1.0) < 0.5
+            return self.offset + np.where(high, a, -a)
+        if k == "sine":
+            return self.offset + a * np.sin(2.0 * np.pi * self.frequency * t)
+        # chirp and decaying sweep: sin(phase) with a linear frequency (phi=-90 gives sin)
+        within = (t >= 0) & (t <= self.duration)
+        s = signal.chirp(np.clip(t, 0, self.duration), f0=self.f0, t1=self.duration, f1=self.f1,
+                         method="linear", phi=-90.0)
+        envelope = a if k == "chirp" else a * np.exp(-t / self.tau)
+        return self.offset + np.where(within, envelope * s, 0.0)
+
+    def sample(self, t: float) -> float:
+        """The value at one time [s] (a float)."""
+        return float(self(t))
+
+    def max_rate(self) -> float:
+        """Largest |d/dt| of the signal [unit/s] (for saturation checks)."""
+        if self.kind == "constant":
+            return 0.0
+        if self.kind == "step":
+            return math.inf
+        f = self.frequency if self.kind == "sine" else max(self.f0, self.f1)
+        return 2 * math.pi * f * self.amplitude
+
+
+def thesis_reference(kind: str, mode: str, *, amplitude: float | None = None,
+                     offset: float | None = None, frequency: float | None = None,
+                     f0: float | None = None, f1: float | None = None,
+                     duration: float | None = None) -> Reference:
+    """A test signal with the thesis' defaults, overridden where given.
+
+    Parameters
+    ----------
+    kind
+        ``step`` (5.2: 10 mm at 0.5 Hz around 50 mm), ``sine`` (4.5.5.1: 5 mm, 1 Hz),
+        ``chirp`` (5.4.3: 4 mm, 0.1 -> 10 Hz over 100 s around 50 mm), ``friction``
+        (5.1.2: 5 mm, 0.1 -> 4 Hz over 66 s around 50 mm) or ``openloop`` (pump 5.4.2:
+        10 V decaying with tau 13.77 s, 10 -> 0.1 Hz over 70 s; valve 5.4.4: 1 V around
+        -0.1 V, 0.1 -> 10 Hz over 100 s).
+    mode
+        ``pump`` or ``valve`` (only ``openloop`` differs).
+    amplitude, offset
+        [mm] (position references) or [V] (openloop).
+    """
+    def pick(value: float | None, default: float) -> float:
+        return default if value is None else float(value)
+
+    if kind == "step":
+        return Reference("step", pick(amplitude, 10.0), pick(offset, 50.0), pick(frequency, 0.5))
+    if kind == "sine":
+        return Reference("sine", pick(amplitude, 5.0), pick(offset, 50.0), pick(frequency, 1.0))
+    if kind == "chirp":
+        return Reference("chirp", pick(amplitude, 4.0), pick(offset, 50.0), f0=pick(f0, 0.1),
+                         f1=pick(f1, 10.0), duration=pick(duration, 100.0))
+    if kind == "friction":
+        return Reference("chirp", pick(amplitude, 5.0), pick(offset, 50.0), f0=pick(f0, 0.1),
+                         f1=pick(f1, 4.0), duration=pick(duration, 66.0))
+    if kind == "openloop":
+        if mode == "pump":
+            return Reference("decaying_sweep", pick(amplitude, 10.0), pick(offset, 0.0),
+                             f0=pick(f0, 10.0), f1=pick(f1, 0.1), duration=pick(duration, 70.0),
+                             tau=13.77, unit="V")
+        return Reference("chirp", pick(amplitude, 1.0), pick(offset, -0.1), f0=pick(f0, 0.1),
+                         f1=pick(f1, 10.0), duration=pick(duration, 100.0), unit="V")
+    raise ParameterError(f"reference = {kind!r} is not allowed "
+                         f"(allowed: step, sine, chirp, friction, openloop)")

@@ -1,0 +1,219 @@
+"""Unscented Kalman filter of the valve drive (4.5.3-4.5.4), on filterpy's UKF.
+
+The process model is the nonlinear valve-drive model of :mod:`hydro_plant.model`
+(orifices (3.66), moving chamber volumes, load (3.23)) with the supply held at the
+filter's supply pressure and an ideal spool — the model of Appendix C's
+``StateMatrix`` — integrated with classical RK4, 4 sub-steps per 1 ms sample (4.5.4).
+The sigma points are filterpy's :class:`~filterpy.kalman.JulierSigmaPoints` with
+kappa = 0: the 2n points ``x +- sqrt(n P)`` with equal weights 1/(2n) of (4.91)-(4.95),
+(4.98)-(4.102) (the centre point gets weight 0). Noise is additive (Q, R of
+(4.117), (4.116)) rather than augmented as in Appendix C; for additive Gaussian noise
+the two give the same first two moments.
+
+All sigma points go through the model in **one** call of the compiled, batched RK4
+(:meth:`ValveUnscentedKalmanFilter.compute_process_sigmas`); the sigma points are
+filterpy's Julier points computed without its per-row Python loop
+(:class:`BatchJulierSigmaPoints`, same points and weights), and the cross covariance
+is one matrix product (:meth:`ValveUnscentedKalmanFilter.cross_variance`, same sum);
+the unscented transform, predict and update are filterpy's. :class:`PerSigmaPointUKF`
+is stock filterpy (one model call per sigma point, its own loops), kept as the
+benchmark's baseline and to test that both give the same estimates.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from filterpy.kalman import JulierSigmaPoints, UnscentedKalmanFilter
+from numpy.typing import NDArray
+
+from hydro_estimator.common import (
+    VALVE_Q,
+    Estimate,
+    EstimatorConfig,
+    FilterHealth,
+    H,
+    repair_covariance,
+)
+from hydro_plant.model import N_STATES, make_workspace, model_coefficients, rig_step
+from hydro_plant.params import RigParams
+
+__all__ = ["ValveUnscentedKalmanFilter", "PerSigmaPointUKF", "BatchJulierSigmaPoints",
+           "upper_cholesky"]
+
+Array = NDArray[np.float64]
+DIM_X = 4
+MEASURED = np.array([0, 2, 3])
+
+
+def upper_cholesky(P: Array) -> Array:
+    """Upper-triangular U with U^T U = P (filterpy's convention for ``sqrt_method``)."""
+    return np.linalg.cholesky(P).T
+
+
+class BatchJulierSigmaPoints(JulierSigmaPoints):
+    """filterpy's Julier sigma points (and weights), the rows built in one operation.
+
+    ``sigma_points(x, P)`` returns the same (2n+1, n) array as
+    :meth:`JulierSigmaPoints.sigma_points`: ``x``, ``x + U_k``, ``x - U_k`` with
+    ``U^T U = (n + kappa) P`` (4.98)-(4.99).
+    """
+
+    def __init__(self, n: int, kappa: float = 0.0) -> None:
+        super().__init__(n, kappa=kappa, sqrt_method=upper_cholesky)
+        self._sigmas = np.zeros((2 * n + 1, n))
+
+    def sigma_points(self, x: Array, P: Array) -> Array:
+        n = self.n
+        U = self.sqrt((n + self.kappa) * P)
+        sigmas = self._sigmas
+        sigmas[:] = x
+        sigmas[1:n + 1] += U
+        sigmas[n + 1:] -= U
+        return sigmas.copy()
+
+
+def _hx(x: Array) -> Array:
+    """Measurement model h[]: position and both chamber pressures (Appendix C hfunc)."""
+    return x[MEASURED]
+
+
+class _ValveFilterBase(UnscentedKalmanFilter):
+    """Model, tuning and the per-sample step shared by the batched and per-point UKFs."""
+
+    def __init__(self, params: RigParams, config: EstimatorConfig | None = None, *,
+                 points: JulierSigmaPoints | None = None) -> None:
+        config = config or EstimatorConfig()
+        points = points or JulierSigmaPoints(DIM_X, kappa=0.0)
+        super().__init__(dim_x=DIM_X, dim_z=3, dt=config.dt, hx=_hx, fx=self._fx_one,
+                         points=points)
+        self.config = config
+        self.gamma = params.cylinder.gamma
+        self.coeffs = model_coefficients(params, "valve", supply_dynamic=False,
+                                         ideal_actuators=True, with_friction=False
+                                         )._replace(supply_pressure=config.supply_pressure)
+        self.substeps = config.substeps
+        self.Q = config.Q(VALVE_Q)
+        self.R = config.R(params)
+        self.P0 = np.diag([self.R[0, 0], 100.0, self.R[1, 1], self.R[2, 2]])
+        self.P = self.P0.copy()
+        self.health = FilterHealth()
+        self.initialised = False
+        self._U = np.zeros(2)
+        self._one = np.zeros((1, N_STATES))
+        self._one_work = make_workspace(1)
+
+    def _fx_one(self, x: Array, dt: float, u: float = 0.0) -> Array:
+        """f[] for one sigma point: RK4 of the valve model over ``dt`` (Appendix C ffunc)."""
+        row = self._one
+        row[0, :DIM_X] = x
+        row[0, 4] = self.coeffs.supply_pressure
+        row[0, 5:] = 0.0
+        self._U[0] = u
+        rig_step(row, self._U, self.coeffs, dt, self.substeps, self._one_work)
+        return row[0, :DIM_X].copy()
+
+    def initialise(self, z: Array, velocity: float = 0.0) -> None:
+        """Start at the measurement ``z = [x, p_A, p_B]`` at rest."""
+        self.x = np.array([z[0], velocity, z[1], z[2]], dtype=float)
+        self.P = self.P0.copy()
+        self.initialised = True
+
+    def step(self, z: Array, spool_command: float) -> Estimate:
+        """One sample: predict with last sample's spool command [V], update with ``z``.
+
+        Parameters
+        ----------
+        z : (3,) array
+            ``[x mm, p_A MPa, p_B MPa]``; NaN channels are not used.
+        spool_command
+            The command held over the last sample [V].
+        """
+        health = self.health
+        health.steps += 1
+        if not self.initialised:  # the first usable sample starts the filter
+            if not np.all(np.isfinite(z)):
+                health.skipped_updates += 1
+                return Estimate(x=np.nan, v=np.nan, p_a=np.nan, p_b=np.nan, p_load=np.nan)
+            self.initialise(z)
+            return self.estimate()
+        try:
+            self.predict(u=float(spool_command))
+        except np.linalg.LinAlgError:  # P lost positive definiteness: repair, predict again
+            self._check(force=True)
+            self.predict(u=float(spool_command))
+        valid = np.isfinite(z)
+        if valid.all():
+            self.update(z)
+        elif valid.any():
+            health.partial_updates += 1
+            rows = MEASURED[valid]
+            self.update(z[valid], R=self.R[np.ix_(valid, valid)], hx=lambda x: x[rows])
+        else:
+            health.skipped_updates += 1
+        self._check()
+        return self.estimate()
+
+    def estimate(self) -> Estimate:
+        """The current estimate."""
+        x = self.x
+        return Estimate(x=x[0], v=x[1], p_a=x[2], p_b=x[3], p_load=self.gamma * x[2] - x[3])
+
+    def _check(self, *, force: bool = False) -> None:
+        """Repair P when it is not finite or (``force``, or every 100 steps) not PD.
+
+        The next predict's Cholesky factorisation checks positive definiteness on
+        every step anyway; a failure there calls this with ``force``.
+        """
+        P = self.P
+        if not force and np.all(np.isfinite(P)) and self.health.steps % 100:
+            return
+        P, what = repair_covariance(P, self.P0)
+        if what:
+            self.P = P
+            if what == "reset":
+                self.health.covariance_resets += 1
+                if not np.all(np.isfinite(self.x)):
+                    self.initialised = False
+            else:
+                self.health.covariance_repairs += 1
+            self.health.note(f"covariance {what} at step {self.health.steps}")
+
+
+class ValveUnscentedKalmanFilter(_ValveFilterBase):
+    """The valve drive's UKF with all sigma points propagated in one batched call.
+
+    Parameters
+    ----------
+    params
+        Rig parameters (model and default R).
+    config
+        Tuning; Q defaults to (4.117), R to the sensor variances (4.116); the model's
+        supply pressure to ``config.supply_pressure``.
+    """
+
+    def __init__(self, params: RigParams, config: EstimatorConfig | None = None) -> None:
+        super().__init__(params, config, points=BatchJulierSigmaPoints(DIM_X, kappa=0.0))
+        n = self._num_sigmas
+        self._rows = np.zeros((n, N_STATES))
+        self._work = make_workspace(n)
+
+    def compute_process_sigmas(self, dt: float, fx: Any = None, **fx_args: Any) -> None:
+        """Sigma points of (x, P) through f[] (4.100), all in one call of the model."""
+        sigmas = self.points_fn.sigma_points(self.x, self.P)
+        rows = self._rows
+        rows[:, :DIM_X] = sigmas
+        rows[:, 4] = self.coeffs.supply_pressure
+        rows[:, 5:] = 0.0
+        self._U[0] = fx_args.get("u", 0.0)
+        rig_step(rows, self._U, self.coeffs, dt, self.substeps, self._work)
+        self.sigmas_f[:] = rows[:, :DIM_X]
+
+    def cross_variance(self, x: Array, z: Array, sigmas_f: Array, sigmas_h: Array) -> Array:
+        """P_qz of (4.106): sum_i Wc_i (q_i - q)(z_i - z)^T as one product."""
+        return ((sigmas_f - x).T * self.Wc) @ (sigmas_h - z)
+
+
+class PerSigmaPointUKF(_ValveFilterBase):
+    """Stock filterpy: one call of the model per sigma point (the benchmark's baseline)."""

@@ -1,0 +1,61 @@
+"""SI conversion between the models' thesis units and the SI of topics, bags and files.
+
+Models work in mm, MPa (gauge), rev/s, V; topics and records carry m, Pa, rad/s, V
+(REP 103). ``sensor_msgs/FluidPressure`` is absolute pressure by definition: add
+``AMBIENT_PA`` to a gauge pressure when publishing, remove it when reading. This module
+has no ROS dependency, so records and analysis can use it anywhere.
+"""
+
+from __future__ import annotations
+
+import math
+
+__all__ = ["M_PER_MM", "PA_PER_MPA", "RAD_S_PER_REV_S", "AMBIENT_PA", "NS_PER_S",
+           "mm_to_m", "m_to_mm", "mpa_to_pa", "pa_to_mpa", "rev_s_to_rad_s", "rad_s_to_rev_s",
+           "gauge_mpa_to_absolute_pa", "absolute_pa_to_gauge_mpa"]
+
+M_PER_MM = 1e-3
+PA_PER_MPA = 1e6
+RAD_S_PER_REV_S = 2.0 * math.pi
+AMBIENT_PA = 101325.0
+NS_PER_S = 1_000_000_000
+
+
+def mm_to_m(x):  # type: ignore[no-untyped-def]
+    """[mm] -> [m] (floats or arrays)."""
+    return x * M_PER_MM
+
+
+def m_to_mm(x):  # type: ignore[no-untyped-def]
+    """[m] -> [mm]."""
+    return x / M_PER_MM
+
+
+def mpa_to_pa(p):  # type: ignore[no-untyped-def]
+    """[MPa] -> [Pa], both gauge."""
+    return p * PA_PER_MPA
+
+
+def pa_to_mpa(p):  # type: ignore[no-untyped-def]
+    """[Pa] -> [MPa], both gauge."""
+    return p / PA_PER_MPA
+
+
+def rev_s_to_rad_s(n):  # type: ignore[no-untyped-def]
+    """[rev/s] -> [rad/s]."""
+    return n * RAD_S_PER_REV_S
+
+
+def rad_s_to_rev_s(w):  # type: ignore[no-untyped-def]
+    """[rad/s] -> [rev/s]."""
+    return w / RAD_S_PER_REV_S
+
+
+def gauge_mpa_to_absolute_pa(p):  # type: ignore[no-untyped-def]
+    """Gauge [MPa] (models) -> absolute [Pa] (sensor_msgs/FluidPressure)."""
+    return p * PA_PER_MPA + AMBIENT_PA
+
+
+def absolute_pa_to_gauge_mpa(p):  # type: ignore[no-untyped-def]
+    """Absolute [Pa] (sensor_msgs/FluidPressure) -> gauge [MPa] (models)."""
+    return (p - AMBIENT_PA) / PA_PER_MPA
