@@ -1,3 +1,5 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = 'hydro_daq'
@@ -9,9 +11,11 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('hydro_daq/config/*.yaml')),
     ],
-    install_requires=['setuptools', 'numpy', 'pyyaml', 'hydro_plant'],
-    zip_safe=True,
+    package_data={package_name: ['config/*.yaml']},
+    install_requires=['setuptools', 'numpy', 'pyyaml', 'hydro_plant', 'nidaqmx'],
+    zip_safe=False,
     maintainer='hydro-servo developers',
     maintainer_email='hydro-servo@example.org',
     description='hydro-servo bridge to the real rig: NI-DAQmx and simulated backends, calibration, channel maps (thesis Appendix D), watchdog, limits and arming.',

@@ -1,0 +1,658 @@
+"""The safety supervisor: a pure state machine between the commands and the card.
+
+No threads, no clock of its own: every call gets the time ``now`` (integer
+nanoseconds, the sample clock's ``Sample.time_ns``), so every decision is reproducible
+and testable without ROS or hardware.
+
+States::
+
+    UNCONFIGURED --configure()--> DISARMED --arm()--> ARMED --disarm()--> DISARMED
+                                     ^                  |
+                                     +----reset()---- TRIPPED <--any trip--+
+
+Only ``ARMED`` lets commands through; in every other state the outputs are the safe
+values (pumps 0 rev/s, spool centred at 0 V) and the enable is off. ``arm()`` is
+allowed only from ``DISARMED`` and only when the last measurements passed the checks;
+from ``TRIPPED`` only ``reset()`` leads back (to ``DISARMED``), so a trip always needs
+an explicit acknowledgement and a new ``arm()``.
+
+Checks of every :meth:`Supervisor.step` while armed, each a trip with a
+:class:`Reason` and a message:
+
+* sensor wire break: an input voltage below its ``wire_break_V`` threshold (a 4-20 mA
+  loop below 4 mA reads below 0 V after the WAS4), or a missing / non-finite reading;
+* over-pressure: a chamber pressure above ``max_pressure_MPa`` (the relief setting);
+* stroke soft limits: position outside ``stroke_limits_mm`` while the output drives
+  further out (the direction is ``sum(extension_weight * output)``);
+* the command: a new command with a non-finite value, a stamp older than
+  ``max_command_age_ns``, ahead of ``now`` by more than ``max_command_lead_ns``, or
+  earlier than the previous one, a value outside its ``valid`` range, or missing /
+  unknown keys never reaches an output: that cycle writes the safe values, and more
+  than ``bad_command_limit`` bad commands in a row trip;
+* the command watchdog: no accepted command for ``command_timeout_ns`` (the output is
+  safe exactly at ``t_last + command_timeout_ns``).
+
+Accepted commands are held (zero-order) until the next one, clipped to their
+``limit`` and rate limited to ``max_rate_per_s`` from the previous output. Values are
+in engineering units keyed ``<signal>_<unit>`` (``pump2_speed_command_rev_per_s``),
+as :meth:`hydro_daq.calibration.RigCalibration.to_volts` takes them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any
+
+from hydro_plant.params import RigParams
+
+from hydro_daq.calibration import RigCalibration
+from hydro_daq.channels import ChannelMap
+from hydro_daq.errors import SafetyError
+from hydro_daq.signals import engineering_key
+
+__all__ = [
+    "State",
+    "Reason",
+    "Event",
+    "Command",
+    "OutputLimit",
+    "SafetyConfig",
+    "Decision",
+    "Supervisor",
+    "default_safety_config",
+]
+
+
+class State(str, Enum):
+    """States of the supervisor."""
+
+    UNCONFIGURED = "unconfigured"
+    DISARMED = "disarmed"
+    ARMED = "armed"
+    TRIPPED = "tripped"
+
+
+class Reason(str, Enum):
+    """Why a trip (or a refused command) happened; the value is the diagnostic code."""
+
+    COMMAND_TIMEOUT = "command_timeout"
+    COMMAND_NOT_FINITE = "command_not_finite"
+    COMMAND_STALE = "command_stale"
+    COMMAND_OUT_OF_RANGE = "command_out_of_range"
+    COMMAND_MALFORMED = "command_malformed"
+    OVER_PRESSURE = "over_pressure"
+    STROKE_LIMIT = "stroke_limit"
+    WIRE_BREAK = "wire_break"
+    SENSOR_INVALID = "sensor_invalid"
+    CLOCK = "clock"
+    DAQ_FAULT = "daq_fault"
+    EXTERNAL = "external"
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something the supervisor did or saw (for diagnostics and the bag).
+
+    Attributes
+    ----------
+    time_ns : int
+        ``now`` of the call [ns].
+    kind : str
+        ``configured``, ``armed``, ``disarmed``, ``reset``, ``trip``, ``bad_command``,
+        ``fault`` (a check failed while not armed) or ``fault_cleared``.
+    reason : Reason or None
+    message : str
+    """
+
+    time_ns: int
+    kind: str
+    reason: Reason | None = None
+    message: str = ""
+
+
+@dataclass(frozen=True)
+class Command:
+    """A drive command as received (not validated: the supervisor judges it).
+
+    Attributes
+    ----------
+    stamp_ns : int
+        Time the command is for (the stamp of the sample it was computed from) [ns].
+    values : Mapping[str, float]
+        One value per output, keyed ``<signal>_<unit>`` [unit].
+    """
+
+    stamp_ns: Any
+    values: Mapping[str, Any]
+
+
+@dataclass(frozen=True)
+class OutputLimit:
+    """Limits of one output, in its engineering unit.
+
+    Attributes
+    ----------
+    key : str
+        Engineering key (``pump2_speed_command_rev_per_s``).
+    valid : (float, float)
+        A command outside is bad (never reaches the output).
+    limit : (float, float)
+        Magnitude limit: accepted commands are clipped to it (inside ``valid``).
+    max_rate_per_s : float
+        Largest change of the output per second [unit/s] (``inf``: none).
+    safe : float
+        The safe value (inside ``limit``).
+    extension_weight : float
+        Weight of this output in the commanded direction of motion (+ = extension),
+        for the stroke soft limits.
+    """
+
+    key: str
+    valid: tuple[float, float]
+    limit: tuple[float, float]
+    max_rate_per_s: float = math.inf
+    safe: float = 0.0
+    extension_weight: float = 0.0
+
+    def __post_init__(self) -> None:
+        k = self.key
+        for name in ("valid", "limit"):
+            lo, hi = (float(v) for v in getattr(self, name))
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise SafetyError(f"outputs.{k}.{name} = [{lo!r}, {hi!r}] is not allowed "
+                                  f"(allowed: finite lo < hi)")
+            object.__setattr__(self, name, (lo, hi))
+        if not (self.valid[0] <= self.limit[0] and self.limit[1] <= self.valid[1]):
+            raise SafetyError(f"outputs.{k}.limit = {list(self.limit)!r} is out of range "
+                              f"(allowed: inside valid = {list(self.valid)!r})")
+        if not (self.max_rate_per_s > 0):
+            raise SafetyError(f"outputs.{k}.max_rate_per_s = {self.max_rate_per_s!r} is out of "
+                              f"range (allowed: > 0, inf for none)")
+        if not (math.isfinite(self.safe) and self.limit[0] <= self.safe <= self.limit[1]):
+            raise SafetyError(f"outputs.{k}.safe = {self.safe!r} is out of range "
+                              f"(allowed: inside limit = {list(self.limit)!r})")
+        if not math.isfinite(self.extension_weight):
+            raise SafetyError(f"outputs.{k}.extension_weight = {self.extension_weight!r} is "
+                              f"not finite")
+
+
+def _ns(value: Any, where: str, *, minimum: int = 0) -> int:
+    if isinstance(value, bool) or not hasattr(value, "__index__"):
+        raise SafetyError(f"{where} = {value!r} is not an integer number of nanoseconds")
+    number = int(value)
+    if number < minimum:
+        raise SafetyError(f"{where} = {number!r} ns is out of range (allowed: >= {minimum})")
+    return number
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Configuration of the supervisor (validated when built).
+
+    Attributes
+    ----------
+    outputs : tuple of OutputLimit
+        Every output the supervisor writes, in the node's write order.
+    max_pressure_MPa : float
+        Trip above this chamber pressure [MPa] (the relief setting).
+    stroke_limits_mm : (float, float)
+        Soft limits of the position [mm].
+    wire_break_V : Mapping[str, float]
+        Input signal name -> trip when its voltage is below this [V].
+    command_timeout_ns : int
+        Trip when no command was accepted for this long [ns] (default 20 ms).
+    max_command_age_ns : int
+        A command whose stamp is older than ``now`` by more is stale [ns].
+    max_command_lead_ns : int
+        A command stamped later than ``now`` by more is refused [ns].
+    bad_command_limit : int
+        Bad commands in a row tolerated (each gives safe outputs) before a trip; 0 =
+        trip at the first.
+    pressure_keys : tuple of str
+        Engineering keys of the pressures checked against ``max_pressure_MPa``.
+    position_key : str
+        Engineering key of the position.
+    """
+
+    outputs: tuple[OutputLimit, ...]
+    max_pressure_MPa: float
+    stroke_limits_mm: tuple[float, float]
+    wire_break_V: Mapping[str, float] = field(default_factory=dict)
+    command_timeout_ns: int = 20_000_000
+    max_command_age_ns: int = 20_000_000
+    max_command_lead_ns: int = 1_000_000
+    bad_command_limit: int = 0
+    pressure_keys: tuple[str, ...] = ("pressure_a_MPa", "pressure_b_MPa")
+    position_key: str = "position_mm"
+
+    def __post_init__(self) -> None:
+        if not self.outputs:
+            raise SafetyError("outputs is empty (allowed: at least one output)")
+        keys = [o.key for o in self.outputs]
+        if len(set(keys)) != len(keys):
+            raise SafetyError(f"outputs {keys!r} name a key twice")
+        p = float(self.max_pressure_MPa)
+        if not (math.isfinite(p) and p > 0):
+            raise SafetyError(f"max_pressure_MPa = {p!r} is out of range (allowed: > 0)")
+        object.__setattr__(self, "max_pressure_MPa", p)
+        lo, hi = (float(v) for v in self.stroke_limits_mm)
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise SafetyError(f"stroke_limits_mm = [{lo!r}, {hi!r}] is not allowed "
+                              f"(allowed: finite lo < hi)")
+        object.__setattr__(self, "stroke_limits_mm", (lo, hi))
+        for name, v in self.wire_break_V.items():
+            if not math.isfinite(float(v)):
+                raise SafetyError(f"wire_break_V.{name} = {v!r} is not finite")
+        object.__setattr__(self, "wire_break_V", dict(self.wire_break_V))
+        object.__setattr__(self, "command_timeout_ns",
+                           _ns(self.command_timeout_ns, "command_timeout_ns", minimum=1))
+        object.__setattr__(self, "max_command_age_ns",
+                           _ns(self.max_command_age_ns, "max_command_age_ns"))
+        object.__setattr__(self, "max_command_lead_ns",
+                           _ns(self.max_command_lead_ns, "max_command_lead_ns"))
+        object.__setattr__(self, "bad_command_limit",
+                           _ns(self.bad_command_limit, "bad_command_limit"))
+
+    @property
+    def safe_outputs(self) -> dict[str, float]:
+        """The safe value of every output, by key."""
+        return {o.key: o.safe for o in self.outputs}
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What one :meth:`Supervisor.step` decided.
+
+    Attributes
+    ----------
+    outputs : dict[str, float]
+        Value of every output to write now, by engineering key [unit].
+    enable : bool
+        Drive / valve-driver enable lines on or off.
+    state : State
+        State after the step.
+    events : tuple of Event
+        What happened in this step.
+    commanded : bool
+        ``True`` when the outputs follow an accepted command; ``False`` = safe values.
+    """
+
+    outputs: dict[str, float]
+    enable: bool
+    state: State
+    events: tuple[Event, ...]
+    commanded: bool
+
+
+class Supervisor:
+    """The safety state machine (see the module docstring).
+
+    Parameters
+    ----------
+    config
+        ``None`` starts ``UNCONFIGURED`` (call :meth:`configure`), otherwise ``DISARMED``.
+
+    Attributes
+    ----------
+    state : State
+    trip_reason : Reason or None
+        Reason of the trip while ``TRIPPED``.
+    trip_message : str
+    counters : dict[str, int]
+        ``bad_commands``, ``trips``, ``steps``.
+    """
+
+    def __init__(self, config: SafetyConfig | None = None) -> None:
+        self.state = State.UNCONFIGURED
+        self.config: SafetyConfig | None = None
+        self.trip_reason: Reason | None = None
+        self.trip_message = ""
+        self.counters = {"bad_commands": 0, "trips": 0, "steps": 0}
+        self._clear_runtime()
+        if config is not None:
+            self.configure(config)
+
+    def _clear_runtime(self) -> None:
+        self._held: dict[str, float] | None = None
+        self._prev: dict[str, float] = {}
+        self._prev_now: int | None = None
+        self._last_now: int | None = None
+        self._last_accept_ns: int | None = None
+        self._last_stamp: int | None = None
+        self._bad_in_row = 0
+        self._faults_ok = False
+        self._active_faults: tuple[Reason, ...] = ()
+
+    # ------------------------------------------------------------------ transitions
+    def configure(self, config: SafetyConfig, now_ns: int = 0) -> Event:
+        """Load ``config``: ``UNCONFIGURED``/``DISARMED`` -> ``DISARMED``."""
+        if self.state not in (State.UNCONFIGURED, State.DISARMED):
+            raise SafetyError(f"configure() is not allowed in state {self.state.value} "
+                              f"(allowed: unconfigured, disarmed)")
+        if not isinstance(config, SafetyConfig):
+            raise SafetyError(f"config = {config!r} is not a SafetyConfig")
+        self.config = config
+        self.state = State.DISARMED
+        self._clear_runtime()
+        return Event(now_ns, "configured")
+
+    def unconfigure(self, now_ns: int = 0) -> Event:
+        """Back to ``UNCONFIGURED`` (not while ``ARMED``: disarm first)."""
+        if self.state == State.ARMED:
+            raise SafetyError("unconfigure() is not allowed in state armed (disarm first)")
+        self.state = State.UNCONFIGURED
+        self.config = None
+        self.trip_reason, self.trip_message = None, ""
+        self._clear_runtime()
+        return Event(now_ns, "unconfigured")
+
+    def arm(self, now_ns: int) -> Event:
+        """``DISARMED`` -> ``ARMED``; the command watchdog starts now.
+
+        Raises
+        ------
+        SafetyError
+            In any other state (from ``TRIPPED`` call :meth:`reset` first), or when the
+            measurements of the last step failed a check (or no step was seen yet).
+        """
+        now_ns = _ns(now_ns, "now_ns")
+        if self.state == State.TRIPPED:
+            reason = self.trip_reason.value if self.trip_reason else ""
+            raise SafetyError(f"arm() refused: tripped ({reason}: {self.trip_message}); "
+                              f"call reset() first")
+        if self.state != State.DISARMED:
+            raise SafetyError(f"arm() is not allowed in state {self.state.value} "
+                              f"(allowed: disarmed)")
+        if not self._faults_ok:
+            what = ", ".join(r.value for r in self._active_faults) or "no measurement checked yet"
+            raise SafetyError(f"arm() refused: the last measurements failed a check ({what})")
+        self.state = State.ARMED
+        self._held = None
+        self._prev = dict(self.config.safe_outputs) if self.config else {}
+        self._prev_now = now_ns
+        self._last_accept_ns = now_ns
+        self._bad_in_row = 0
+        return Event(now_ns, "armed")
+
+    def disarm(self, now_ns: int) -> Event | None:
+        """``ARMED`` -> ``DISARMED`` (outputs safe); ``None`` in any other state."""
+        if self.state != State.ARMED:
+            return None
+        self.state = State.DISARMED
+        self._held = None
+        return Event(_ns(now_ns, "now_ns"), "disarmed")
+
+    def reset(self, now_ns: int) -> Event:
+        """Acknowledge a trip: ``TRIPPED`` -> ``DISARMED``."""
+        if self.state != State.TRIPPED:
+            raise SafetyError(f"reset() is not allowed in state {self.state.value} "
+                              f"(allowed: tripped)")
+        message = f"{self.trip_reason.value if self.trip_reason else ''}: {self.trip_message}"
+        self.state = State.DISARMED
+        self.trip_reason, self.trip_message = None, ""
+        self._held = None
+        return Event(_ns(now_ns, "now_ns"), "reset", None, f"acknowledged {message}")
+
+    def trip(self, now_ns: int, reason: Reason, message: str) -> Event:
+        """Trip from outside (DAQ fault, operator stop): outputs safe until reset + arm.
+
+        Allowed in ``DISARMED`` and ``ARMED`` (a fault while disarmed latches too); in
+        ``TRIPPED`` the first reason is kept and the event is still returned.
+        """
+        if self.state == State.UNCONFIGURED:
+            raise SafetyError("trip() is not allowed in state unconfigured")
+        return self._trip(_ns(now_ns, "now_ns"), Reason(reason), message)
+
+    def _trip(self, now_ns: int, reason: Reason, message: str) -> Event:
+        if self.state != State.TRIPPED:
+            self.state = State.TRIPPED
+            self.trip_reason, self.trip_message = reason, message
+            self.counters["trips"] += 1
+        self._held = None
+        return Event(now_ns, "trip", reason, message)
+
+    # ------------------------------------------------------------------ the cycle
+    def step(self, now_ns: int, *, volts: Mapping[str, float], units: Mapping[str, float],
+             command: Command | None = None) -> Decision:
+        """Check one cycle and decide the outputs.
+
+        Parameters
+        ----------
+        now_ns
+            Time of the sample [ns].
+        volts
+            Input voltages by signal name [V] (``Sample.volts``).
+        units
+            The same inputs in engineering units, by key (``calibration.to_units``).
+        command
+            The newest command received since the last step, or ``None``.
+
+        Returns
+        -------
+        Decision
+            Outputs (safe unless armed with a good command), enable, state, events.
+        """
+        events: list[Event] = []
+        if self.state == State.UNCONFIGURED or self.config is None:
+            return Decision({}, False, self.state, (), False)
+        cfg = self.config
+        self.counters["steps"] += 1
+        now_ns = _ns(now_ns, "now_ns", minimum=-(2 ** 63))
+        faults: list[tuple[Reason, str]] = []
+        if self._last_now is not None and now_ns < self._last_now:
+            faults.append((Reason.CLOCK, f"time went backwards: now = {now_ns} ns < previous "
+                                         f"{self._last_now} ns"))
+        self._last_now = now_ns if self._last_now is None else max(now_ns, self._last_now)
+        faults.extend(self._check_measurements(volts, units))
+
+        bad: tuple[Reason, str] | None = None
+        if command is not None:
+            bad = self._check_command(now_ns, command)
+            if bad is None and command.stamp_ns != self._last_stamp:
+                self._last_stamp = int(command.stamp_ns)
+                if self.state == State.ARMED:
+                    self._held = {o.key: float(command.values[o.key]) for o in cfg.outputs}
+                    self._last_accept_ns = now_ns
+                    self._bad_in_row = 0
+
+        commanded = False
+        outputs = cfg.safe_outputs
+        if self.state == State.ARMED:
+            if faults:
+                events.append(self._trip(now_ns, *faults[0]))
+            elif bad is not None:
+                self.counters["bad_commands"] += 1
+                self._bad_in_row += 1
+                events.append(Event(now_ns, "bad_command", *bad))
+                if self._bad_in_row > cfg.bad_command_limit:
+                    events.append(self._trip(now_ns, bad[0], bad[1]))
+            elif (self._last_accept_ns is not None
+                  and now_ns - self._last_accept_ns >= cfg.command_timeout_ns):
+                events.append(self._trip(
+                    now_ns, Reason.COMMAND_TIMEOUT,
+                    f"no command for {(now_ns - self._last_accept_ns) / 1e6:g} ms "
+                    f"(allowed: < {cfg.command_timeout_ns / 1e6:g} ms)"))
+            elif self._held is not None:
+                candidate = self._limited(now_ns)
+                stroke = self._check_stroke(units, candidate)
+                if stroke is not None:
+                    events.append(self._trip(now_ns, *stroke))
+                else:
+                    outputs, commanded = candidate, True
+        else:  # not armed: commands reach nothing; faults are reported when they change
+            reasons = tuple(r for r, _ in faults)
+            if reasons != self._active_faults:
+                if faults:
+                    events.append(Event(now_ns, "fault", faults[0][0],
+                                        "; ".join(m for _, m in faults)))
+                else:
+                    events.append(Event(now_ns, "fault_cleared"))
+        self._active_faults = tuple(r for r, _ in faults)
+        self._faults_ok = not faults
+        if self.state == State.ARMED:
+            self._prev = dict(outputs)
+            self._prev_now = now_ns
+        enable = self.state == State.ARMED
+        return Decision(dict(outputs), enable, self.state, tuple(events), commanded)
+
+    # ------------------------------------------------------------------ checks
+    def _config(self) -> SafetyConfig:
+        if self.config is None:
+            raise SafetyError("the supervisor is not configured (call configure() first)")
+        return self.config
+
+    def _check_measurements(self, volts: Mapping[str, float],
+                            units: Mapping[str, float]) -> list[tuple[Reason, str]]:
+        cfg = self._config()
+        out: list[tuple[Reason, str]] = []
+        for name, threshold in cfg.wire_break_V.items():
+            v = volts.get(name)
+            if v is None or not math.isfinite(v):
+                out.append((Reason.SENSOR_INVALID, f"input {name} = {v!r} V is missing or "
+                                                   f"not finite"))
+            elif v < threshold:
+                out.append((Reason.WIRE_BREAK, f"input {name} reads {v:.3f} V, below "
+                                               f"{threshold:g} V: sensor wire broken (current "
+                                               f"loop below 4 mA) or transducer failed"))
+        for key in (*cfg.pressure_keys, cfg.position_key):
+            value = units.get(key)
+            if value is None or not math.isfinite(value):
+                out.append((Reason.SENSOR_INVALID, f"measurement {key} = {value!r} is missing "
+                                                   f"or not finite"))
+            elif key in cfg.pressure_keys and value > cfg.max_pressure_MPa:
+                out.append((Reason.OVER_PRESSURE, f"{key} = {value:.3f} MPa is above the limit "
+                                                  f"(allowed: <= {cfg.max_pressure_MPa:g} MPa)"))
+        return out
+
+    def _check_command(self, now_ns: int, command: Any) -> tuple[Reason, str] | None:
+        cfg = self._config()
+        raw_stamp: Any = getattr(command, "stamp_ns", None)
+        values = getattr(command, "values", None)
+        if isinstance(raw_stamp, bool) or not hasattr(raw_stamp, "__index__"):
+            return Reason.COMMAND_MALFORMED, f"command stamp {raw_stamp!r} is not integer ns"
+        stamp = int(raw_stamp)
+        if not isinstance(values, Mapping):
+            return Reason.COMMAND_MALFORMED, f"command values {values!r} are not a mapping"
+        keys = [o.key for o in cfg.outputs]
+        unknown = [k for k in values if k not in keys]
+        missing = [k for k in keys if k not in values]
+        if unknown or missing:
+            return (Reason.COMMAND_MALFORMED,
+                    f"command keys {sorted(values)!r} (allowed: exactly {keys!r})")
+        for o in cfg.outputs:
+            v = values[o.key]
+            try:
+                fv = float(v)
+            except (TypeError, ValueError):
+                return Reason.COMMAND_MALFORMED, f"command {o.key} = {v!r} is not a number"
+            if not math.isfinite(fv):
+                return Reason.COMMAND_NOT_FINITE, f"command {o.key} = {fv!r} is not finite"
+        if self._last_stamp is not None and stamp < self._last_stamp:
+            return (Reason.COMMAND_STALE, f"command stamp {stamp} ns goes backwards "
+                                          f"(previous {self._last_stamp} ns)")
+        if now_ns - stamp > cfg.max_command_age_ns:
+            return (Reason.COMMAND_STALE, f"command stamp {stamp} ns is "
+                                          f"{(now_ns - stamp) / 1e6:g} ms old (allowed: <= "
+                                          f"{cfg.max_command_age_ns / 1e6:g} ms)")
+        if stamp - now_ns > cfg.max_command_lead_ns:
+            return (Reason.COMMAND_STALE, f"command stamp {stamp} ns is "
+                                          f"{(stamp - now_ns) / 1e6:g} ms in the future "
+                                          f"(allowed: <= {cfg.max_command_lead_ns / 1e6:g} ms)")
+        for o in cfg.outputs:
+            fv = float(values[o.key])
+            if not o.valid[0] <= fv <= o.valid[1]:
+                return (Reason.COMMAND_OUT_OF_RANGE, f"command {o.key} = {fv!r} is out of range "
+                                                     f"(allowed: {o.valid[0]:g} to "
+                                                     f"{o.valid[1]:g})")
+        return None
+
+    def _limited(self, now_ns: int) -> dict[str, float]:
+        """Held command clipped to the limits and rate limited from the previous output."""
+        cfg = self._config()
+        held = self._held or cfg.safe_outputs
+        dt = max(0, now_ns - (self._prev_now if self._prev_now is not None else now_ns)) * 1e-9
+        out: dict[str, float] = {}
+        for o in cfg.outputs:
+            target = min(max(held[o.key], o.limit[0]), o.limit[1])
+            prev = self._prev.get(o.key, o.safe)
+            if math.isfinite(o.max_rate_per_s):
+                step = o.max_rate_per_s * dt
+                target = min(max(target, prev - step), prev + step)
+            out[o.key] = min(max(target, o.limit[0]), o.limit[1])
+        return out
+
+    def _check_stroke(self, units: Mapping[str, float],
+                      outputs: Mapping[str, float]) -> tuple[Reason, str] | None:
+        cfg = self._config()
+        x = float(units[cfg.position_key])
+        direction = sum(o.extension_weight * outputs[o.key] for o in cfg.outputs)
+        lo, hi = cfg.stroke_limits_mm
+        if x > hi and direction > 0:
+            return (Reason.STROKE_LIMIT, f"position {x:.2f} mm is beyond the soft limit "
+                                         f"{hi:g} mm and the command extends further")
+        if x < lo and direction < 0:
+            return (Reason.STROKE_LIMIT, f"position {x:.2f} mm is below the soft limit "
+                                         f"{lo:g} mm and the command retracts further")
+        return None
+
+
+def default_safety_config(channel_map: ChannelMap, calibration: RigCalibration,
+                          params: RigParams | None = None, *,
+                          command_timeout_s: float = 0.020,
+                          pump_max_pressure_MPa: float = 20.0,
+                          relief_margin_MPa: float = 1.0,
+                          stroke_margin_mm: float = 2.0,
+                          pump_rate_rev_per_s2: float = 5000.0,
+                          spool_rate_V_per_s: float = 2000.0) -> SafetyConfig:
+    """A supervisor configuration for a channel map, from the calibration and parameters.
+
+    * outputs: ``valid`` = the calibrated range of the output channel; ``limit`` = that
+      range cut to ``pump_circuit.max_speed_rpm`` (speeds) or ``valve_circuit.max_command_V``
+      (spool); ``safe`` = the channel's ``safe_V`` in units; rate limits as given (project
+      choices: 0 to 50 rev/s in 10 ms, 0 to 10 V in 5 ms, about the 70 Hz valve);
+      extension weights: pump 2 (the only flow path of chamber B, Eqs. (3.15)-(3.16)) and
+      the spool (P -> A for u > 0, Eq. (3.66));
+    * pressure limit, on chambers A, B and the supply line (those in the map): the valve
+      circuit's relief setting plus ``relief_margin_MPa``; the pump circuit has no relief
+      valve in the model, ``pump_max_pressure_MPa`` (a project choice below the pumps'
+      continuous rating);
+    * stroke soft limits: ``stroke_margin_mm`` inside ``[0, cylinder.stroke_mm]``;
+    * wire break thresholds: the channel map's ``wire_break_below_V``.
+    """
+    params = params or RigParams()
+    circuit = channel_map.circuit
+    calibration.require(channel_map.output_names)
+    max_speed = params.pump_circuit.max_speed_rpm / 60.0
+    outputs = []
+    for ao in channel_map.outputs:
+        cal = calibration[ao.name]
+        valid = cal.range
+        if cal.unit == "rev/s":
+            limit = (max(valid[0], -max_speed), min(valid[1], max_speed))
+            rate = pump_rate_rev_per_s2
+        else:
+            vmax = params.valve_circuit.max_command_V
+            limit = (max(valid[0], -vmax), min(valid[1], vmax))
+            rate = spool_rate_V_per_s
+        weight = 1.0 if ao.name in ("pump2_speed_command", "spool_command") else 0.0
+        outputs.append(OutputLimit(key=engineering_key(ao.name), valid=valid, limit=limit,
+                                   max_rate_per_s=rate, safe=float(cal.to_units(ao.safe_V)),
+                                   extension_weight=weight))
+    if circuit == "valve":
+        p_max = params.valve_circuit.relief_pressure_MPa + relief_margin_MPa
+    else:
+        p_max = pump_max_pressure_MPa
+    stroke = params.cylinder.stroke_mm
+    pressures = tuple(engineering_key(n) for n in ("pressure_a", "pressure_b", "pressure_s")
+                      if n in channel_map.input_names)
+    timeout_ns = int(round(command_timeout_s * 1e9))
+    return SafetyConfig(
+        outputs=tuple(outputs), max_pressure_MPa=p_max,
+        stroke_limits_mm=(stroke_margin_mm, stroke - stroke_margin_mm),
+        wire_break_V={c.name: float(c.wire_break_below_V) for c in channel_map.inputs
+                      if c.wire_break_below_V is not None},
+        command_timeout_ns=timeout_ns, max_command_age_ns=timeout_ns,
+        pressure_keys=pressures, position_key=engineering_key("position"))
