@@ -21,7 +21,7 @@ def test_pump_dynamic_speeds_keep_n1_gamma_minus_1_n2() -> None:
     law = make_law(P, "pump", LawConfig(bandwidth_hz=5.0, static_load_compensation=False))
     a = pump_analysis(P)
     n2o, n1o = a.psi * 12.0, a.beta * a.psi * 12.0  # (3.37)-(3.39)
-    n1, n2 = law.command(52.0, 50.0, 3.0, 4.0, 8.0)
+    n1, n2 = law.command(52.0, 50.0, 3.0, G * 4.0 - 8.0)
     K = design_pump(P, bandwidth_hz=5.0).K[0]
     n2_dyn = -(K[0] * (50.0 - 52.0) + K[1] * 3.0 + K[2] * (G * 4.0 - 8.0))
     assert n2 - n2o == pytest.approx(n2_dyn)
@@ -31,13 +31,13 @@ def test_pump_dynamic_speeds_keep_n1_gamma_minus_1_n2() -> None:
 def test_pump_at_rest_commands_exactly_the_offsets() -> None:
     law = make_law(P, "pump", LawConfig())
     pls = P.static_load_pressure_MPa
-    n1, n2 = law.command(50.0, 50.0, 0.0, 4.0, G * 4.0 - pls)
+    n1, n2 = law.command(50.0, 50.0, 0.0, pls)
     assert (n1, n2) == pytest.approx((law.n1o, law.n2o))
 
 
 def test_pump_saturation_keeps_the_speed_ratio_and_is_counted() -> None:
     law = make_law(P, "pump", LawConfig(bandwidth_hz=10.0))
-    n1, n2 = law.command(100.0, -100.0, 0.0, 4.0, 8.0)  # 200 mm error: 96 rev/s wanted
+    n1, n2 = law.command(100.0, -100.0, 0.0, G * 4.0 - 8.0)  # 200 mm error: 96 rev/s wanted
     limit = P.pump_circuit.max_speed_rpm / 60
     assert max(abs(n1), abs(n2)) == pytest.approx(limit)
     assert n1 - law.n1o == pytest.approx((G - 1) * (n2 - law.n2o))
@@ -46,7 +46,7 @@ def test_pump_saturation_keeps_the_speed_ratio_and_is_counted() -> None:
 
 def test_pump_open_loop_maps_volts_to_pump_2_speed() -> None:
     law = make_law(P, "pump", LawConfig(law="open_loop"))
-    n1, n2 = law.command(2.0, 50.0, 0.0, 4.0, 8.0)  # 2 V
+    n1, n2 = law.command(2.0, 50.0, 0.0, G * 4.0 - 8.0)  # 2 V
     assert n2 - law.n2o == pytest.approx(2.0 * P.pump_circuit.drive_command_rpm_per_V / 60)
 
 
@@ -58,37 +58,35 @@ def test_valve_gain_set_follows_the_sign_of_the_previous_command() -> None:
     law = _valve()
     d = design_valve(P, bandwidth_hz=5.0)
     pls = P.static_load_pressure_MPa
-    state = (0.0, G * 1.0 - 1.0 * 1 + 0, 0)
-    u1 = law.command(51.0, 50.0, 0.0, 1.0, G * 1.0 - pls)  # u_{-1} = 0 >= 0: K_ext
+    u1 = law.command(51.0, 50.0, 0.0, pls)  # u_{-1} = 0 >= 0: K_ext
     assert u1 == pytest.approx(d.extension.K[0][0] * 1.0)
-    u2 = law.command(49.0, 50.0, 0.0, 1.0, G * 1.0 - pls)  # u_{k-1} > 0: still K_ext
+    u2 = law.command(49.0, 50.0, 0.0, pls)  # u_{k-1} > 0: still K_ext
     assert u2 == pytest.approx(-d.extension.K[0][0] * 1.0)
-    u3 = law.command(49.0, 50.0, 0.0, 1.0, G * 1.0 - pls)  # u_{k-1} < 0: K_ret
+    u3 = law.command(49.0, 50.0, 0.0, pls)  # u_{k-1} < 0: K_ret
     assert u3 == pytest.approx(-d.retraction.K[0][0] * 1.0)
     assert law.status.switches == 1
-    assert state  # unused
 
 
 def test_valve_dead_band_adds_hysteresis_and_zeroes_small_commands() -> None:
     law = _valve(dead_band=0.05)
     pls = P.static_load_pressure_MPa
-    law.command(50.2, 50.0, 0.0, 1.0, G - pls)  # +0.023 V with K_ext: inside the band
+    law.command(50.2, 50.0, 0.0, pls)  # +0.023 V with K_ext: inside the band
     assert law.previous > 0
-    u = law.command(49.9, 50.0, 0.0, 1.0, G - pls)  # -0.011 V: no switch within the band
+    u = law.command(49.9, 50.0, 0.0, pls)  # -0.011 V: no switch within the band
     assert u == 0.0 and law.extending and law.status.switches == 0
 
 
 def test_valve_command_saturates_at_10_volts() -> None:
     law = _valve()
-    u = law.command(100.0, 0.0, 0.0, 1.0, 2.0)
+    u = law.command(100.0, 0.0, 0.0, G - 2.0)
     assert u == 10.0 and law.status.saturated == 1
 
 
 def test_non_finite_estimate_gives_no_motion_command() -> None:
     v = _valve()
-    assert v.command(50.0, math.nan, 0.0, 1.0, 2.0) == 0.0
+    assert v.command(50.0, math.nan, 0.0, G - 2.0) == 0.0
     p = make_law(P, "pump", LawConfig())
-    n1, n2 = p.command(50.0, math.nan, 0.0, 4.0, 8.0)
+    n1, n2 = p.command(50.0, math.nan, 0.0, G * 4.0 - 8.0)
     assert (n1, n2) == pytest.approx((p.n1o, p.n2o))  # pressure loop only
 
 

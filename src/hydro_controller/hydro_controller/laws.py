@@ -146,19 +146,24 @@ class PumpLaw:
         self.status = LawStatus()
         self.output = np.zeros(2)
 
-    def command(self, reference: float, x: float, v: float, p_a: float, p_b: float) -> Array:
+    def command(self, reference: float, x: float, v: float, p_load: float) -> Array:
         """Total pump speeds ``[n1, n2]`` [rev/s] (reused array: copy to keep).
 
-        ``reference`` is x_ref [mm] (closed loop) or the drive voltage [V] (open loop).
+        Parameters
+        ----------
+        reference
+            x_ref [mm] (closed loop) or the drive voltage [V] (open loop).
+        x, v, p_load
+            Estimated position [mm], velocity [mm/s] and load pressure
+            ``gamma p_A - p_B`` [MPa] (3.21).
         """
         status = self.status
         status.steps += 1
         if self.config.law == "open_loop":
             n2 = reference * self.volt_to_speed
         else:
-            p_load = self.gamma * p_a - p_b - self.p_static
             K = self.K
-            n2 = -(K[0] * (x - reference) + K[1] * v + K[2] * p_load)  # (4.27)
+            n2 = -(K[0] * (x - reference) + K[1] * v + K[2] * (p_load - self.p_static))  # (4.27)
         lo, hi = self._n2_range
         if n2 < lo or n2 > hi or not math.isfinite(n2):
             status.saturated += 1
@@ -194,8 +199,8 @@ class ValveLaw:
         self.previous = 0.0
         self.status = LawStatus()
 
-    def command(self, reference: float, x: float, v: float, p_a: float, p_b: float) -> float:
-        """Spool command [V]; ``reference`` is x_ref [mm] or, open loop, the command [V]."""
+    def command(self, reference: float, x: float, v: float, p_load: float) -> float:
+        """Spool command [V]; arguments as :meth:`PumpLaw.command` (open loop: V)."""
         status = self.status
         status.steps += 1
         if self.config.law == "open_loop":
@@ -210,7 +215,7 @@ class ValveLaw:
                 status.switches += 1
             K = self.K_ext if self.extending else self.K_ret
             e = x - reference
-            u = -(K[0] * e + K[1] * v + K[2] * (self.gamma * p_a - p_b - self.p_static))
+            u = -(K[0] * e + K[1] * v + K[2] * (p_load - self.p_static))
             self.previous = u
             if abs(u) < db:
                 u = 0.0
