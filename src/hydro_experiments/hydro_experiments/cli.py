@@ -15,7 +15,7 @@ from collections.abc import Sequence
 
 from hydro_plant.errors import HydroError
 
-COMMANDS = ("bag", "design", "params", "simulate")
+COMMANDS = ("bag", "design", "launch", "params", "simulate", "topic")
 
 
 class _Parser(argparse.ArgumentParser):

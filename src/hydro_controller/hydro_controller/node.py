@@ -1,0 +1,198 @@
+"""controller_node: the drive's control law between the estimator and the actuators.
+
+Computes the actuator command of a sample from the estimate and the reference of that
+sample and publishes it stamped with the sample's time: pump speeds [rad/s] for the
+pump drive (:class:`~hydro_controller.laws.PumpLaw`), the spool command [V] for the
+valve drive (:class:`~hydro_controller.laws.ValveLaw`).
+
+* ``lockstep``: waits for the estimate *and* the reference of the same stamp; a
+  resent estimate of the last sample (the plant resends when a message was lost at
+  start-up) makes it resend the last command.
+* ``realtime``: computes on every estimate with the newest reference (zero-order hold).
+
+Open loop (``law: open_loop``): the reference is the drive voltage and the command
+follows every reference sample. ``bandwidth``, ``poles``, ``design`` and
+``dead_band`` may be changed while running; the gains are redesigned, and an invalid
+value is rejected with the reason.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from hydro_controller.laws import LawConfig, make_law
+from hydro_msgs_py import interface as hi
+from hydro_msgs_py.errors import HydroError, ParameterError
+from hydro_msgs_py.node_support import COMMON, declare, run_node, spec
+from hydro_plant.params import load_params
+
+SPECS = COMMON + (
+    spec("law", "state_feedback", "control law", choices=("state_feedback", "proportional",
+                                                          "open_loop")),
+    spec("bandwidth", 5.0, "design bandwidth: dominant pole at -2 pi f (4.37)", unit="Hz",
+         minimum=0.0, exclusive_minimum=True, maximum=100.0, read_only=False),
+    spec("poles", [], "desired closed-loop poles (real, left half plane); [] = "
+         "[-2 pi bandwidth, -600, -700]", unit="rad/s", maximum=-1e-9, length=3,
+         read_only=False),
+    spec("design", "continuous", "gains for the continuous model (thesis) or for the sampled "
+         "loop", choices=("continuous", "sampled"), read_only=False),
+    spec("proportional_gain", 1.0, "gain of the proportional law (5.1.2)", unit="rev/(s mm) "
+         "or V/mm", minimum=0.0),
+    spec("p_sum", 12.0, "pump drive: chamber pressure sum set point (3.26)", unit="MPa",
+         minimum=0.0, maximum=40.0),
+    spec("static_load_compensation", True, "include the weight's static load pressure in "
+         "the offsets (3.32), (3.36) and in p_L"),
+    spec("supply_pressure", 8.3, "valve drive: supply pressure of the linearisation",
+         unit="MPa", minimum=0.0, exclusive_minimum=True, maximum=35.0),
+    spec("spool_position", 0.1, "valve drive: spool command of the linearisation", unit="V",
+         minimum=0.0, maximum=10.0),
+    spec("dead_band", 0.0, "valve drive: gain switching hysteresis and zero band (5.3)",
+         unit="V", minimum=0.0, maximum=1.0, read_only=False),
+    spec("diagnostics_period", 0.5, "diagnostics publication period", unit="s",
+         minimum=0.05, maximum=60.0),
+)
+
+
+class ControllerNode(Node):
+    """The control-law node (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__("controller")
+        p = declare(self, SPECS, on_change=self.on_change)
+        self.p = p
+        self.mode = p["mode"]
+        self.lockstep = p["clock"] == "lockstep"
+        self.executor_kind = p["executor"]
+        self.rig = load_params(p["params_file"] or None)
+        self.law = self.build_law(p)
+        self.open_loop = p["law"] == "open_loop"
+        self.msgs = hi.Messages(area_a_mm2=self.rig.cylinder.area_a_mm2,
+                                area_b_mm2=self.rig.cylinder.area_b_mm2)
+        self.estimates: dict[int, tuple[float, float, float]] = {}
+        self.references: dict[int, float] = {}
+        self.latest_reference: float | None = None
+        self.last_ns = -1
+        self.last_msg: JointState | None = None
+        self.counts = {"commands": 0, "stale_inputs": 0, "wrong_reference_unit": 0,
+                       "invalid_estimates": 0}
+        self.pub_cmd = self.create_publisher(JointState, hi.command_topic(self.mode), hi.DATA_QOS)
+        self.pub_diag = self.create_publisher(hi.DiagnosticArray, hi.DIAGNOSTICS,
+                                              hi.DIAGNOSTICS_QOS)
+        qos = hi.input_qos(p["clock"])
+        self.create_subscription(JointState, hi.ESTIMATE, self.on_estimate, qos)
+        self.create_subscription(JointState, hi.REFERENCE, self.on_reference, qos)
+        self.create_timer(p["diagnostics_period"], self.publish_diagnostics)
+        self.get_logger().info(f"{self.mode} {p['law']} law, K = {self.gains()}")
+
+    # ------------------------------------------------------------------ law
+    def build_law(self, p: dict[str, Any]) -> Any:
+        try:
+            config = LawConfig(law=p["law"], bandwidth_hz=p["bandwidth"],
+                               poles=tuple(p["poles"]) or None, design=p["design"],
+                               proportional_gain=p["proportional_gain"], p_sum=p["p_sum"],
+                               static_load_compensation=p["static_load_compensation"],
+                               supply_pressure=p["supply_pressure"],
+                               spool_position=p["spool_position"], dead_band=p["dead_band"])
+            return make_law(self.rig, self.mode, config)
+        except HydroError as err:
+            raise ParameterError(f"controller parameters: {err}") from None
+
+    def gains(self) -> str:
+        if self.mode == "pump":
+            return f"[{', '.join(f'{k:.4f}' for k in self.law.K)}]"
+        return (f"ext [{', '.join(f'{k:.4f}' for k in self.law.K_ext)}], "
+                f"ret [{', '.join(f'{k:.4f}' for k in self.law.K_ret)}]")
+
+    def on_change(self, changed: dict[str, Any]) -> str | None:
+        """Live change of bandwidth/poles/design/dead band: redesign or say why not."""
+        p = {**self.p, **changed}
+        try:
+            law = self.build_law(p)
+        except ParameterError as err:
+            return str(err)
+        if self.mode == "valve":  # keep the gain set in use across the change
+            law.extending, law.previous = self.law.extending, self.law.previous
+        law.status = self.law.status
+        self.law, self.p = law, p
+        self.get_logger().info(f"gains redesigned: K = {self.gains()}")
+        return None
+
+    # ------------------------------------------------------------------ inputs
+    def on_estimate(self, msg: JointState) -> None:
+        ns = hi.stamp_ns(msg.header.stamp)
+        if ns <= self.last_ns:
+            if ns == self.last_ns and self.last_msg is not None:
+                self.pub_cmd.publish(self.last_msg)  # a resend: pass it on
+            else:
+                self.counts["stale_inputs"] += 1
+            return
+        est = self.msgs.read_estimate(msg)
+        if not all(math.isfinite(v) for v in est):
+            self.counts["invalid_estimates"] += 1  # the law turns it into no motion
+        if self.open_loop:
+            return
+        if self.lockstep:
+            self.estimates[ns] = est
+            self.try_compute(ns)
+        elif self.latest_reference is not None:
+            self.compute(ns, self.latest_reference, est)
+
+    def on_reference(self, msg: JointState) -> None:
+        ns = hi.stamp_ns(msg.header.stamp)
+        value, unit = self.msgs.read_reference(msg)
+        if (unit == "V") != self.open_loop:
+            self.counts["wrong_reference_unit"] += 1
+            return
+        if ns <= self.last_ns:
+            if not (ns == self.last_ns and self.open_loop and self.last_msg is not None):
+                self.counts["stale_inputs"] += 1
+                return
+            self.pub_cmd.publish(self.last_msg)  # open loop: a resend, pass it on
+            return
+        self.latest_reference = value
+        if self.open_loop:
+            self.compute(ns, value, (math.nan, math.nan, math.nan))
+        elif self.lockstep:
+            self.references[ns] = value
+            self.try_compute(ns)
+
+    def try_compute(self, ns: int) -> None:
+        if ns in self.estimates and ns in self.references:
+            self.compute(ns, self.references.pop(ns), self.estimates.pop(ns))
+            for d in (self.estimates, self.references):
+                for t in [t for t in d if t < ns]:
+                    del d[t]
+
+    def compute(self, ns: int, reference: float, est: tuple[float, float, float]) -> None:
+        command = self.law.command(reference, *est)
+        self.last_ns = ns
+        self.counts["commands"] += 1
+        if self.mode == "pump":
+            self.last_msg = self.msgs.pump_speeds(ns, command[0], command[1])
+        else:
+            self.last_msg = self.msgs.spool(ns, command)
+        self.pub_cmd.publish(self.last_msg)
+
+    # ------------------------------------------------------------------ health
+    def publish_diagnostics(self) -> None:
+        s = self.law.status
+        values = {**self.counts, "law_steps": s.steps, "saturated": s.saturated,
+                  "gain_switches": s.switches, "gains": self.gains()}
+        level = hi.WARN if s.saturated or self.counts["invalid_estimates"] else hi.OK
+        self.pub_diag.publish(hi.diagnostics(
+            self.get_clock().now().nanoseconds, "hydro/controller", level,
+            "controlling" if self.counts["commands"] else "waiting for estimate and reference",
+            values))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``controller_node`` (``ros2 run hydro_controller controller_node``)."""
+    return run_node(ControllerNode, args, name="controller_node")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

@@ -1,0 +1,102 @@
+"""reference_node: the test signal of a run, one sample per control period.
+
+Publishes the reference (position [m], or the drive voltage [V] for open-loop tests)
+of :class:`~hydro_controller.references.Reference`: square-wave steps, sine, chirp,
+the decaying open-loop sweep. ``lockstep``: one sample for every tick of ``/clock``,
+stamped with it; ``realtime``: a 1 kHz timer on the wall clock. Position amplitude and
+offset are in metres (SI), voltages in volts.
+"""
+
+from __future__ import annotations
+
+import math
+
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from hydro_controller.references import KINDS, Reference
+from hydro_msgs_py import interface as hi
+from hydro_msgs_py.errors import HydroError, ParameterError
+from hydro_msgs_py.node_support import COMMON, declare, run_node, spec
+from hydro_msgs_py.units import M_PER_MM, NS_PER_S
+
+SPECS = COMMON + (
+    spec("signal", "step", "signal kind", choices=KINDS),
+    spec("unit", "m", "unit of the signal: m (position reference) or V (open-loop drive "
+         "voltage)", choices=("m", "V")),
+    spec("amplitude", 0.010, "amplitude", unit="m or V", minimum=0.0),
+    spec("offset", 0.050, "offset", unit="m or V"),
+    spec("frequency", 0.5, "step/sine frequency", unit="Hz", minimum=0.0,
+         exclusive_minimum=True),
+    spec("f0", 0.1, "sweep start frequency", unit="Hz", minimum=0.0, exclusive_minimum=True),
+    spec("f1", 10.0, "sweep end frequency", unit="Hz", minimum=0.0, exclusive_minimum=True),
+    spec("sweep_duration", 100.0, "sweep time", unit="s", minimum=0.0, exclusive_minimum=True),
+    spec("tau", 0.0, "decaying sweep: amplitude time constant; 0 = no decay", unit="s",
+         minimum=0.0),
+)
+
+
+def reference_from(p: dict) -> Reference:
+    """The :class:`Reference` of the node's parameters (SI -> mm for positions)."""
+    scale = 1.0 if p["unit"] == "V" else 1.0 / M_PER_MM
+    try:
+        return Reference(p["signal"], p["amplitude"] * scale, p["offset"] * scale,
+                         p["frequency"], p["f0"], p["f1"], p["sweep_duration"],
+                         p["tau"] if p["tau"] > 0 else math.inf,
+                         "V" if p["unit"] == "V" else "mm")
+    except HydroError as err:
+        raise ParameterError(f"reference parameters: {err}") from None
+
+
+class ReferenceNode(Node):
+    """The signal generator (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__("reference")
+        p = declare(self, SPECS)
+        self.executor_kind = p["executor"]
+        self.reference = reference_from(p)
+        self.msgs = hi.Messages()
+        self.last_ns = -1
+        self.last_msg: JointState | None = None
+        self.start_ns: int | None = None
+        self.pub = self.create_publisher(JointState, hi.REFERENCE, hi.DATA_QOS)
+        if p["clock"] == "lockstep":
+            self.create_subscription(Clock, hi.CLOCK, self.on_clock, hi.CLOCK_QOS)
+        else:
+            self.create_timer(hi.SAMPLE_PERIOD_NS * 1e-9, self.on_timer)
+        self.get_logger().info(f"reference {self.reference}")
+
+    def publish_at(self, ns: int, t: float) -> None:
+        self.last_msg = self.msgs.reference(ns, self.reference.sample(t), self.reference.unit)
+        self.pub.publish(self.last_msg)
+
+    def on_clock(self, msg: Clock) -> None:
+        ns = hi.stamp_ns(msg.clock)
+        if ns <= self.last_ns:
+            if ns == self.last_ns:
+                self.pub.publish(self.last_msg)  # a resent sample: pass the resend on
+            return
+        self.last_ns = ns
+        k = ns // hi.SAMPLE_PERIOD_NS
+        self.publish_at(ns, k * (hi.SAMPLE_PERIOD_NS / NS_PER_S))  # t_k = k dt, as offline
+
+    def on_timer(self) -> None:
+        now = self.get_clock().now().nanoseconds
+        ns = now - now % hi.SAMPLE_PERIOD_NS
+        if self.start_ns is None:
+            self.start_ns = ns
+        if ns <= self.last_ns:
+            return
+        self.last_ns = ns
+        self.publish_at(ns, (ns - self.start_ns) / NS_PER_S)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``reference_node`` (``ros2 run hydro_controller reference_node``)."""
+    return run_node(ReferenceNode, args, name="reference_node")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

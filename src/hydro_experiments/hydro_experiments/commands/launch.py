@@ -1,0 +1,48 @@
+"""``hydro launch``: run a test on the node graph (each node its own process)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from hydro_experiments.commands.simulate import add_signal_options, config_from_args
+from hydro_experiments.launch import CLOCKS, SOURCES, launch
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("launch", help="run a test on the node graph (plant, estimator, "
+                                      "controller, reference [, recorder])")
+    add_signal_options(p)
+    p.add_argument("--clock", choices=CLOCKS, default="lockstep",
+                   help="lockstep (deterministic, as fast as possible) or realtime (1 kHz)")
+    p.add_argument("--source", choices=SOURCES, default="sim",
+                   help="sim (plant_node), daq-sim (daq_node, simulated card), daq (the rig)")
+    p.add_argument("--record", metavar="DIR", help="record every /hydro topic to this bag")
+    p.add_argument("--workdir", metavar="DIR", help="keep params and logs here")
+    p.add_argument("--executor", choices=("events", "single"), default="events",
+                   help="rclpy executor of the nodes (default events)")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    config = config_from_args(args)
+    result = launch(config, clock=args.clock, source=args.source, record=args.record,
+                    workdir=args.workdir, executor=args.executor, echo=not args.json)
+    summary = {"ok": result.ok, "exit_codes": result.exit_codes,
+               "wall_time_s": round(result.wall_time_s, 3), "workdir": str(result.workdir),
+               "record": str(result.record) if result.record else None,
+               "plant": result.plant_stats}
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        rate = result.plant_stats.get("samples", 0) / max(result.wall_time_s, 1e-9)
+        print(f"{'finished' if result.ok else 'FAILED'}: {result.plant_stats.get('samples', 0)} "
+              f"samples in {result.wall_time_s:.1f} s ({rate:.0f} samples/s); logs in "
+              f"{result.workdir}" + (f"; bag {result.record}" if result.record else ""),
+              file=sys.stderr)
+    if not result.ok:
+        print(f"error: {result.message}", file=sys.stderr)
+        return 1
+    return 0

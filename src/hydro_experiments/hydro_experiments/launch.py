@@ -1,0 +1,273 @@
+"""Start the node graph of a run as separate processes, run it, stop it, report.
+
+``hydro launch`` without ``ros2 launch``: each node is its own process
+(``python -m <package>.<node> --ros-args -r __node:=<name> --params-file <yaml>``)
+with a params YAML generated from the same :class:`~hydro_experiments.runconfig.RunConfig`
+the offline simulator uses, and the rig parameters written to one file all nodes read.
+Every process inherits the launching environment, so ``ROS_DOMAIN_ID`` and
+``ROS_AUTOMATIC_DISCOVERY_RANGE`` of the caller apply to the whole graph.
+
+The plant (or DAQ bridge) waits until its subscribers and the controller are
+connected before its first sample and ends the run after ``duration``; then the other
+nodes get SIGINT (the recorder last, so the bag holds everything), each is given a
+few seconds, then SIGKILL. The launch fails (non-zero) if any node exits with an error
+or the run does not finish in time; Ctrl-C stops everything cleanly.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from hydro_experiments.runconfig import RunConfig
+from hydro_msgs_py.errors import HydroError
+from hydro_msgs_py.units import M_PER_MM
+from hydro_plant.params import save_params
+
+__all__ = ["NodeSpec", "LaunchResult", "graph_nodes", "write_params", "Graph", "launch",
+           "CLOCKS", "SOURCES"]
+
+CLOCKS = ("lockstep", "realtime")
+SOURCES = ("sim", "daq-sim", "daq")
+STOP_TIMEOUT = 10.0  # [s] after SIGINT, before SIGKILL
+
+
+class LaunchError(HydroError):
+    """The graph could not be started or did not run to its end."""
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One process of the graph."""
+
+    name: str  #: node name (``-r __node:=name``) and key in the params YAML
+    module: str  #: ``python -m`` module (the node's entry point)
+    parameters: dict[str, Any]
+    role: str = "node"  #: ``source`` (plant/daq), ``node``, ``recorder``
+
+
+@dataclass
+class LaunchResult:
+    """What a launch did."""
+
+    exit_codes: dict[str, int | None]
+    plant_stats: dict[str, Any]
+    wall_time_s: float
+    workdir: Path
+    record: Path | None
+    ok: bool
+    message: str = ""
+    logs: dict[str, Path] = field(default_factory=dict)
+
+
+def graph_nodes(config: RunConfig, *, clock: str = "lockstep", source: str = "sim",
+                record: Path | None = None, rig_file: Path, stats_file: Path,
+                executor: str = "events") -> list[NodeSpec]:
+    """The processes of a run and their parameters."""
+    if clock not in CLOCKS:
+        raise LaunchError(f"clock = {clock!r} is not allowed (allowed: {', '.join(CLOCKS)})")
+    if source not in SOURCES:
+        raise LaunchError(f"source = {source!r} is not allowed (allowed: {', '.join(SOURCES)})")
+    sim_time = clock == "lockstep" and source == "sim"
+    common = {"mode": config.mode, "clock": clock, "params_file": str(rig_file),
+              "executor": executor}
+    if sim_time:
+        common["use_sim_time"] = True
+    law, ref = config.law, config.reference
+    si = 1.0 if ref.unit == "V" else M_PER_MM
+    plant_params = {
+        **{k: v for k, v in common.items() if k != "use_sim_time"},
+        "seed": config.seed, "p_sum": law.p_sum, "supply_pressure": law.supply_pressure,
+        "duration": config.duration, "expected_subscribers": 1 + (record is not None),
+        "stats_file": str(stats_file)}
+    if source == "sim":
+        source_node = NodeSpec("plant", "hydro_plant.node", plant_params, role="source")
+    else:
+        daq = {**plant_params, "backend": "sim" if source == "daq-sim" else "nidaqmx"}
+        source_node = NodeSpec("daq", "hydro_daq.node", daq, role="source")
+    nodes = [
+        source_node,
+        NodeSpec("estimator", "hydro_estimator.node", {
+            **common, "supply_pressure": config.estimator.supply_pressure,
+            "substeps": config.estimator.substeps}),
+        NodeSpec("controller", "hydro_controller.node", {
+            **common, "law": law.law, "bandwidth": law.bandwidth_hz,
+            "poles": [float(complex(p).real) for p in (law.poles or ())], "design": law.design,
+            "proportional_gain": law.proportional_gain, "p_sum": law.p_sum,
+            "static_load_compensation": law.static_load_compensation,
+            "supply_pressure": law.supply_pressure, "spool_position": law.spool_position,
+            "dead_band": law.dead_band}),
+        NodeSpec("reference", "hydro_controller.reference_node", {
+            **common, "signal": ref.kind, "unit": "V" if ref.unit == "V" else "m",
+            "amplitude": ref.amplitude * si, "offset": ref.offset * si,
+            "frequency": ref.frequency, "f0": ref.f0, "f1": ref.f1,
+            "sweep_duration": ref.duration,
+            "tau": ref.tau if ref.tau != float("inf") else 0.0}),
+    ]
+    if record is not None:
+        nodes.append(NodeSpec("recorder", "hydro_experiments.recorder_node", {
+            **common, "bag": str(record)}, role="recorder"))
+    return nodes
+
+
+def write_params(nodes: list[NodeSpec], path: Path) -> Path:
+    """One params YAML for all nodes (``node: ros__parameters: ...``), ROS 2 format."""
+    doc = {n.name: {"ros__parameters": n.parameters} for n in nodes}
+    path.write_text(yaml.safe_dump(doc, sort_keys=True), encoding="utf-8")
+    return path
+
+
+class Graph:
+    """The running processes of one launch (context manager: always stopped)."""
+
+    def __init__(self, nodes: list[NodeSpec], params_file: Path, workdir: Path) -> None:
+        self.nodes = nodes
+        self.params_file = params_file
+        self.workdir = workdir
+        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        self.logs: dict[str, Path] = {}
+
+    def start(self) -> None:
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        for n in self.nodes:
+            log = self.workdir / f"{n.name}.log"
+            self.logs[n.name] = log
+            cmd = [sys.executable, "-m", n.module, "--ros-args", "-r", f"__node:={n.name}",
+                   "--params-file", str(self.params_file)]
+            with open(log, "wb") as out:
+                self.procs[n.name] = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT,
+                                                      env=env, start_new_session=True)
+
+    def pids(self) -> dict[str, int]:
+        return {name: p.pid for name, p in self.procs.items()}
+
+    def poll(self) -> dict[str, int | None]:
+        return {name: p.poll() for name, p in self.procs.items()}
+
+    def stop(self, names: list[str] | None = None, *, timeout: float = STOP_TIMEOUT) -> None:
+        """SIGINT, wait, SIGKILL what is left (of ``names``, default all)."""
+        targets = [self.procs[n] for n in (names or list(self.procs)) if n in self.procs]
+        for p in targets:
+            if p.poll() is None:
+                try:
+                    p.send_signal(signal.SIGINT)
+                except ProcessLookupError:
+                    pass
+        deadline = time.monotonic() + timeout
+        for p in targets:
+            try:
+                p.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=5)
+
+    def kill_all(self) -> None:
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.kill()
+                p.wait(timeout=5)
+
+    def tail(self, name: str, lines: int = 15) -> str:
+        try:
+            text = self.logs[name].read_text(encoding="utf-8", errors="replace")
+        except OSError:
+            return ""
+        return "\n".join(text.splitlines()[-lines:])
+
+    def __enter__(self) -> Graph:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+        self.kill_all()
+
+
+def launch(config: RunConfig, *, clock: str = "lockstep", source: str = "sim",
+           record: str | Path | None = None, workdir: str | Path | None = None,
+           timeout: float | None = None, executor: str = "events",
+           echo: bool = False) -> LaunchResult:
+    """Run ``config`` on the node graph and return what happened.
+
+    Parameters
+    ----------
+    record
+        Bag directory to record into (must not exist).
+    workdir
+        Where params, rig parameters and logs go (default: a new temporary directory).
+    timeout
+        Wall-clock limit [s]; default generous for the clock (lockstep at 200 steps/s).
+    echo
+        Print progress lines to stderr.
+    """
+    record_path = Path(record) if record is not None else None
+    if record_path is not None and record_path.exists():
+        raise LaunchError(f"record directory {str(record_path)!r} exists (allowed: a new path)")
+    work = Path(workdir) if workdir is not None else Path(tempfile.mkdtemp(prefix="hydro-launch-"))
+    work.mkdir(parents=True, exist_ok=True)
+    rig_file = work / "rig.yaml"
+    save_params(config.params, rig_file)
+    stats_file = work / "plant_stats.json"
+    nodes = graph_nodes(config, clock=clock, source=source, record=record_path,
+                        rig_file=rig_file, stats_file=stats_file, executor=executor)
+    params_file = write_params(nodes, work / "params.yaml")
+    if timeout is None:
+        timeout = 60.0 + config.duration * (5.0 if clock == "lockstep" else 1.5)
+    source_name = nodes[0].name
+    others = [n.name for n in nodes if n.role == "node"]
+    recorders = [n.name for n in nodes if n.role == "recorder"]
+    start = time.monotonic()
+    message = ""
+    graph = Graph(nodes, params_file, work)
+    try:
+        with graph:
+            if echo:
+                print(f"launch: {', '.join(f'{k} (pid {v})' for k, v in graph.pids().items())}",
+                      file=sys.stderr)
+            while True:
+                codes = graph.poll()
+                if codes[source_name] is not None:
+                    break
+                failed = [n for n, c in codes.items() if c is not None]
+                if failed:
+                    message = f"{', '.join(failed)} exited early"
+                    break
+                if time.monotonic() - start > timeout:
+                    message = f"run did not finish within {timeout:.0f} s"
+                    break
+                time.sleep(0.05)
+            graph.stop([source_name])
+            graph.stop(others)
+            graph.stop(recorders)
+    except KeyboardInterrupt:
+        graph.stop()
+        graph.kill_all()
+        raise
+    codes = graph.poll()
+    ok = not message and all(c == 0 for c in codes.values())
+    if not ok and not message:
+        message = "; ".join(f"{n} exited with {c}" for n, c in codes.items() if c != 0)
+    if not ok:
+        for name, code in codes.items():
+            if code != 0:
+                message += f"\n--- {name} (exit {code}), last lines of {graph.logs[name]}:\n"
+                message += graph.tail(name)
+    stats: dict[str, Any] = {}
+    if stats_file.exists():
+        try:
+            stats = json.loads(stats_file.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError):
+            stats = {}
+    return LaunchResult(exit_codes=codes, plant_stats=stats,
+                        wall_time_s=time.monotonic() - start, workdir=work,
+                        record=record_path, ok=ok, message=message, logs=dict(graph.logs))

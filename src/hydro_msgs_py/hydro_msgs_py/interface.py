@@ -1,0 +1,333 @@
+"""The graph's interface: topic names, QoS, joint names and message <-> value conversion.
+
+Every topic carries a standard message (no custom .msg) in SI units (REP 103), and
+every header stamp is the sample time (on the 1 kHz grid) of the sensor sample the
+data derive from, so latency and alignment can be measured end to end and dropped
+samples detected. The model side of each helper is in the thesis' units (mm, mm/s,
+MPa gauge, rev/s, V); the conversion happens here and nowhere else.
+
+=====================================  ===========================  ======================================
+topic                                  type                         content (SI)
+=====================================  ===========================  ======================================
+``/clock``                             rosgraph_msgs/Clock          sim time (lockstep)
+``/hydro/rod/position``                sensor_msgs/JointState       ``rod``: position [m] (measured)
+``/hydro/chamber_a/pressure``          sensor_msgs/FluidPressure    chamber A, absolute [Pa] (measured)
+``/hydro/chamber_b/pressure``          sensor_msgs/FluidPressure    chamber B, absolute [Pa] (measured)
+``/hydro/supply/pressure``             sensor_msgs/FluidPressure    valve supply, absolute [Pa] (measured)
+``/hydro/pump/speed``                  sensor_msgs/JointState       ``pump_1``, ``pump_2``: velocity [rad/s]
+``/hydro/valve/spool``                 sensor_msgs/JointState       ``servo_valve``: position [V] (LVDT)
+``/hydro/pump/speed_command``          sensor_msgs/JointState       ``pump_1``, ``pump_2``: velocity [rad/s]
+``/hydro/valve/spool_command``         sensor_msgs/JointState       ``servo_valve``: position [V]
+``/hydro/reference``                   sensor_msgs/JointState       ``rod``: position [m], or ``drive``:
+                                                                    position [V] (open loop)
+``/hydro/estimate``                    sensor_msgs/JointState       ``rod``: position [m], velocity [m/s],
+                                                                    effort = load force A_B p_L [N]
+``/hydro/estimate/chamber_a/pressure`` sensor_msgs/FluidPressure    filtered chamber A, absolute [Pa]
+``/hydro/estimate/chamber_b/pressure`` sensor_msgs/FluidPressure    filtered chamber B, absolute [Pa]
+``/hydro/sim/state``                   sensor_msgs/JointState       simulation truth (see ``sim_state``)
+``/diagnostics``                       diagnostic_msgs/             node health, counters, loop timing
+                                       DiagnosticArray
+=====================================  ===========================  ======================================
+
+A spool command or LVDT signal is a voltage; it travels in ``JointState.position``
+with the unit V stated here, as the ±10 V signal the valve driver takes (Table 3-4).
+The truth message uses the bond-graph reading of JointState for the hydraulic ports:
+``effort`` is the pressure [Pa gauge] of joints ``chamber_a``, ``chamber_b``,
+``supply``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import FluidPressure, JointState
+
+from hydro_msgs_py.units import (
+    AMBIENT_PA,
+    M_PER_MM,
+    NS_PER_S,
+    PA_PER_MPA,
+    RAD_S_PER_REV_S,
+)
+
+__all__ = [
+    "CLOCK", "ROD_POSITION", "PRESSURE_A", "PRESSURE_B", "PRESSURE_SUPPLY", "PUMP_SPEED",
+    "SPOOL_POSITION", "PUMP_COMMAND", "SPOOL_COMMAND", "REFERENCE", "ESTIMATE",
+    "ESTIMATE_PRESSURE_A", "ESTIMATE_PRESSURE_B", "SIM_STATE", "DIAGNOSTICS",
+    "DATA_QOS", "LATEST_QOS", "CLOCK_QOS", "DIAGNOSTICS_QOS", "input_qos", "FRAME_ID", "SAMPLE_PERIOD_NS",
+    "TOPIC_TYPES", "topics_for_mode", "measurement_topics", "command_topic",
+    "stamp_ns", "to_stamp", "Messages", "diagnostics", "OK", "WARN", "ERROR",
+]
+
+CLOCK = "/clock"
+ROD_POSITION = "/hydro/rod/position"
+PRESSURE_A = "/hydro/chamber_a/pressure"
+PRESSURE_B = "/hydro/chamber_b/pressure"
+PRESSURE_SUPPLY = "/hydro/supply/pressure"
+PUMP_SPEED = "/hydro/pump/speed"
+SPOOL_POSITION = "/hydro/valve/spool"
+PUMP_COMMAND = "/hydro/pump/speed_command"
+SPOOL_COMMAND = "/hydro/valve/spool_command"
+REFERENCE = "/hydro/reference"
+ESTIMATE = "/hydro/estimate"
+ESTIMATE_PRESSURE_A = "/hydro/estimate/chamber_a/pressure"
+ESTIMATE_PRESSURE_B = "/hydro/estimate/chamber_b/pressure"
+SIM_STATE = "/hydro/sim/state"
+DIAGNOSTICS = "/diagnostics"
+
+ROD = "rod"
+DRIVE = "drive"
+PUMP_JOINTS = ("pump_1", "pump_2")
+VALVE_JOINT = "servo_valve"
+STATE_JOINTS_PUMP = ("rod", "chamber_a", "chamber_b", "pump_1", "pump_2")
+STATE_JOINTS_VALVE = ("rod", "chamber_a", "chamber_b", "supply", "servo_valve")
+FRAME_ID = "cylinder"
+SAMPLE_PERIOD_NS = 1_000_000  # 1 kHz, the thesis' RTWT rate
+
+# Control data: reliable (lockstep must not lose a sample), volatile, a history deep
+# enough for a recorder to fall behind by 1 s without losing data.
+DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+# Realtime control inputs: the newest sample wins; a node that falls behind skips
+# samples instead of working through a growing queue (latency must stay bounded).
+LATEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
+
+TOPIC_TYPES = {
+    CLOCK: "rosgraph_msgs/msg/Clock",
+    ROD_POSITION: "sensor_msgs/msg/JointState",
+    PRESSURE_A: "sensor_msgs/msg/FluidPressure",
+    PRESSURE_B: "sensor_msgs/msg/FluidPressure",
+    PRESSURE_SUPPLY: "sensor_msgs/msg/FluidPressure",
+    PUMP_SPEED: "sensor_msgs/msg/JointState",
+    SPOOL_POSITION: "sensor_msgs/msg/JointState",
+    PUMP_COMMAND: "sensor_msgs/msg/JointState",
+    SPOOL_COMMAND: "sensor_msgs/msg/JointState",
+    REFERENCE: "sensor_msgs/msg/JointState",
+    ESTIMATE: "sensor_msgs/msg/JointState",
+    ESTIMATE_PRESSURE_A: "sensor_msgs/msg/FluidPressure",
+    ESTIMATE_PRESSURE_B: "sensor_msgs/msg/FluidPressure",
+    SIM_STATE: "sensor_msgs/msg/JointState",
+    DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+}
+
+
+def input_qos(clock: str) -> QoSProfile:
+    """QoS of a control node's input subscriptions: every sample in lockstep, the
+    newest one in realtime."""
+    return DATA_QOS if clock == "lockstep" else LATEST_QOS
+
+
+def measurement_topics(mode: str) -> tuple[str, ...]:
+    """Topics the plant (or the DAQ bridge) publishes for one drive, except /clock."""
+    if mode == "pump":
+        return ROD_POSITION, PRESSURE_A, PRESSURE_B, PUMP_SPEED
+    return ROD_POSITION, PRESSURE_A, PRESSURE_B, PRESSURE_SUPPLY, SPOOL_POSITION
+
+
+def command_topic(mode: str) -> str:
+    """The actuator command topic of a drive."""
+    return PUMP_COMMAND if mode == "pump" else SPOOL_COMMAND
+
+
+def topics_for_mode(mode: str, *, truth: bool = True) -> tuple[str, ...]:
+    """Every /hydro topic a run of one drive has (what the recorder records)."""
+    topics = [*measurement_topics(mode), command_topic(mode), REFERENCE, ESTIMATE,
+              ESTIMATE_PRESSURE_A, ESTIMATE_PRESSURE_B, DIAGNOSTICS]
+    if truth:
+        topics.append(SIM_STATE)
+    return tuple(topics)
+
+
+def stamp_ns(stamp: Time) -> int:
+    """A header stamp as integer nanoseconds."""
+    return stamp.sec * NS_PER_S + stamp.nanosec
+
+
+def to_stamp(ns: int) -> Time:
+    """Integer nanoseconds as a header stamp."""
+    return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
+
+
+class Messages:
+    """Builds and reads the graph's messages; one instance per node (it reuses objects).
+
+    Builders take the model's units and return a message (the same object on every
+    call of the same builder, so publish it before the next call: publishing copies
+    it). Readers return the model's units. ``area_b_mm2`` converts between load
+    pressure and load force.
+    """
+
+    def __init__(self, *, area_a_mm2: float = 1.0, area_b_mm2: float = 1.0,
+                 pressure_variance_mpa2: float = 0.0) -> None:
+        self.area_a = float(area_a_mm2)
+        self.area_b = float(area_b_mm2)
+        self._pressure_variance = pressure_variance_mpa2 * PA_PER_MPA ** 2
+        self._clock = Clock()
+        self._pressures: dict[str, FluidPressure] = {}
+        self._joints: dict[str, JointState] = {}
+
+    # ---------------------------------------------------------------- builders
+    def clock(self, ns: int) -> Clock:
+        c = self._clock.clock
+        c.sec, c.nanosec = divmod(ns, NS_PER_S)
+        return self._clock
+
+    def _joint_state(self, key: str, ns: int, names: Sequence[str], position: Sequence[float] = (),
+                     velocity: Sequence[float] = (), effort: Sequence[float] = ()) -> JointState:
+        """The JointState of builder ``key`` (one per builder, reused), filled in."""
+        msg = self._joints.get(key)
+        if msg is None:
+            msg = self._joints[key] = JointState()
+            msg.header.frame_id = FRAME_ID
+            msg.name = list(names)
+        st = msg.header.stamp
+        st.sec, st.nanosec = divmod(ns, NS_PER_S)
+        msg.position = position
+        msg.velocity = velocity
+        msg.effort = effort
+        return msg
+
+    def rod_position(self, ns: int, x_mm: float) -> JointState:
+        """Measured rod position [mm] -> JointState ``rod`` position [m]."""
+        return self._joint_state("rod", ns, (ROD,), position=[x_mm * M_PER_MM])
+
+    def pressure(self, ns: int, p_mpa: float, *, key: str = "") -> FluidPressure:
+        """Gauge pressure [MPa] -> FluidPressure, absolute [Pa] (variance in Pa^2).
+
+        ``key`` names the chamber (``header.frame_id``); one message object per key.
+        """
+        msg = self._pressures.get(key)
+        if msg is None:
+            msg = self._pressures[key] = FluidPressure()
+            msg.header.frame_id = key or FRAME_ID
+            msg.variance = float(self._pressure_variance)
+        st = msg.header.stamp
+        st.sec, st.nanosec = divmod(ns, NS_PER_S)
+        msg.fluid_pressure = float(p_mpa * PA_PER_MPA + AMBIENT_PA)
+        return msg
+
+    def pump_speeds(self, ns: int, n1: float, n2: float) -> JointState:
+        """Pump speeds [rev/s] -> JointState ``pump_1``, ``pump_2`` velocity [rad/s]."""
+        return self._joint_state("pumps", ns, PUMP_JOINTS,
+                                 velocity=[float(n1) * RAD_S_PER_REV_S,
+                                           float(n2) * RAD_S_PER_REV_S])
+
+    def spool(self, ns: int, volts: float) -> JointState:
+        """Spool command or position [V] -> JointState ``servo_valve`` position [V]."""
+        return self._joint_state("spool", ns, (VALVE_JOINT,), position=[float(volts)])
+
+    def reference(self, ns: int, value: float, unit: str) -> JointState:
+        """Reference: x_ref [mm] -> ``rod`` position [m]; open loop [V] -> ``drive`` [V]."""
+        if unit == "V":
+            return self._joint_state("drive", ns, (DRIVE,), position=[float(value)])
+        return self._joint_state("reference", ns, (ROD,), position=[float(value) * M_PER_MM])
+
+    def estimate(self, ns: int, x_mm: float, v_mm_s: float, p_load_mpa: float) -> JointState:
+        """Estimate -> ``rod`` position [m], velocity [m/s], load force A_B p_L [N]."""
+        return self._joint_state("estimate", ns, (ROD,), position=[float(x_mm) * M_PER_MM],
+                                 velocity=[float(v_mm_s) * M_PER_MM],
+                                 effort=[float(p_load_mpa) * self.area_b])
+
+    def sim_state(self, ns: int, mode: str, state: Sequence[float]) -> JointState:
+        """Simulation truth from a model state row (``hydro_plant.model`` layout).
+
+        Joints: ``rod`` (position [m], velocity [m/s], effort = hydraulic force
+        A_A p_A - A_B p_B [N], (3.20)), ``chamber_a``, ``chamber_b`` (effort = pressure
+        [Pa gauge]); pump drive ``pump_1``, ``pump_2`` (velocity [rad/s]); valve drive
+        ``supply`` (effort [Pa gauge]) and ``servo_valve`` (position [V], velocity [V/s]).
+        """
+        nan = math.nan
+        x, v, pa, pb, ps, a0, a1 = (float(s) for s in state[:7])
+        force = self.area_a * pa - self.area_b * pb
+        if mode == "pump":
+            return self._joint_state(
+                "truth", ns, STATE_JOINTS_PUMP,
+                position=[x * M_PER_MM, nan, nan, nan, nan],
+                velocity=[v * M_PER_MM, nan, nan, a0 * RAD_S_PER_REV_S, a1 * RAD_S_PER_REV_S],
+                effort=[force, pa * PA_PER_MPA, pb * PA_PER_MPA, nan, nan])
+        return self._joint_state(
+            "truth", ns, STATE_JOINTS_VALVE,
+            position=[x * M_PER_MM, nan, nan, nan, a0],
+            velocity=[v * M_PER_MM, nan, nan, nan, a1],
+            effort=[force, pa * PA_PER_MPA, pb * PA_PER_MPA, ps * PA_PER_MPA, nan])
+
+    # ---------------------------------------------------------------- readers
+    @staticmethod
+    def read_rod_position(msg: JointState) -> float:
+        """[mm] (NaN if the message does not carry the rod's position)."""
+        if len(msg.position) < 1:
+            return math.nan
+        return msg.position[0] / M_PER_MM
+
+    @staticmethod
+    def read_pressure(msg: FluidPressure) -> float:
+        """Gauge [MPa] from an absolute FluidPressure."""
+        return (msg.fluid_pressure - AMBIENT_PA) / PA_PER_MPA
+
+    @staticmethod
+    def read_pump_speeds(msg: JointState) -> tuple[float, float]:
+        """[rev/s] of pump_1, pump_2 (NaN where missing)."""
+        v = msg.velocity
+        if len(v) < 2:
+            return math.nan, math.nan
+        return v[0] / RAD_S_PER_REV_S, v[1] / RAD_S_PER_REV_S
+
+    @staticmethod
+    def read_spool(msg: JointState) -> float:
+        """[V] (NaN if missing)."""
+        return msg.position[0] if len(msg.position) >= 1 else math.nan
+
+    @staticmethod
+    def read_reference(msg: JointState) -> tuple[float, str]:
+        """(value, unit): x_ref [mm] for ``rod``, drive voltage [V] for ``drive``."""
+        if len(msg.position) < 1 or len(msg.name) < 1:
+            return math.nan, "mm"
+        if msg.name[0] == DRIVE:
+            return msg.position[0], "V"
+        return msg.position[0] / M_PER_MM, "mm"
+
+    def read_estimate(self, msg: JointState) -> tuple[float, float, float]:
+        """(x [mm], v [mm/s], p_load [MPa]); NaN where missing."""
+        if len(msg.position) < 1 or len(msg.velocity) < 1 or len(msg.effort) < 1:
+            return math.nan, math.nan, math.nan
+        return (msg.position[0] / M_PER_MM, msg.velocity[0] / M_PER_MM,
+                msg.effort[0] / self.area_b)
+
+
+def diagnostics(ns: int, name: str, level: bytes, message: str,
+                values: dict[str, object], *, hardware_id: str = "") -> DiagnosticArray:
+    """One node's status as a DiagnosticArray (``diagnostic_updater`` is not on PyPI).
+
+    ``level``: ``OK``, ``WARN``, ``ERROR`` (DiagnosticStatus constants, bytes).
+    """
+    status = DiagnosticStatus(level=level, name=name, message=message,
+                              hardware_id=hardware_id,
+                              values=[KeyValue(key=str(k), value=str(v)) for k, v in values.items()])
+    array = DiagnosticArray()
+    array.header.stamp = to_stamp(ns)
+    array.status = [status]
+    return array
+
+
+OK = DiagnosticStatus.OK
+WARN = DiagnosticStatus.WARN
+ERROR = DiagnosticStatus.ERROR

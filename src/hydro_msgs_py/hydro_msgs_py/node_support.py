@@ -1,0 +1,264 @@
+"""What every hydro-servo node shares: its parameter schema and its ``main``.
+
+Each node lists its parameters as :class:`ParamSpec` (type from the default, unit,
+range or choices, read-only); :func:`declare` declares them with descriptors (so
+``ros2 param describe`` shows description, unit and range), validates the values given
+on the command line or in a params YAML, and refuses unknown parameters, so a bad
+value stops the node at start-up with the parameter's name and what it accepts.
+:func:`run_node` is the ``main`` of every node: init, build, spin on the chosen
+executor, clean shutdown on Ctrl-C/SIGTERM, exit status (2 for a bad parameter).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+from hydro_msgs_py.errors import HydroError, ParameterError
+
+__all__ = ["ParamSpec", "COMMON", "declare", "run_node", "make_executor", "spec"]
+
+IGNORED = ("use_sim_time", "start_type_description_service")
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One node parameter: its type (that of the default), meaning, unit and range."""
+
+    name: str
+    default: Any
+    description: str
+    unit: str = ""
+    choices: tuple[Any, ...] = ()
+    minimum: float | None = None
+    maximum: float | None = None
+    exclusive_minimum: bool = False  #: allowed values are > minimum (not >=)
+    read_only: bool = True
+    length: int | None = None  #: arrays: required length (None: any, incl. empty)
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def kind(self) -> type:
+        d = self.default
+        if isinstance(d, bool):
+            return bool
+        if isinstance(d, int):
+            return int
+        if isinstance(d, float):
+            return float
+        if isinstance(d, str):
+            return str
+        return list
+
+    def allowed(self) -> str:
+        """What the parameter accepts, in words (for descriptors and error messages)."""
+        if self.choices:
+            return "one of " + ", ".join(str(c) for c in self.choices)
+        parts = []
+        if self.minimum is not None:
+            parts.append(f"{'>' if self.exclusive_minimum else '>='} {self.minimum:g}")
+        if self.maximum is not None:
+            parts.append(f"<= {self.maximum:g}")
+        kind = {bool: "true or false", int: "an integer", float: "a number", str: "a string",
+                list: "a list of numbers"}[self.kind]
+        if self.length is not None:
+            kind = f"a list of {self.length} numbers"
+        return kind + (" " + " and ".join(parts) if parts else "")
+
+    def check(self, value: Any) -> Any:
+        """The value converted to this parameter's type, or :class:`ParameterError`."""
+        bad = ParameterError(f"parameter '{self.name}' = {value!r} is not allowed "
+                             f"(allowed: {self.allowed()}{' ' + self.unit if self.unit else ''})")
+        kind = self.kind
+        if kind is bool:
+            if not isinstance(value, bool):
+                raise bad
+        elif kind is int:
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise bad
+        elif kind is float:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise bad
+            value = float(value)
+            if not math.isfinite(value):
+                raise bad
+        elif kind is str:
+            if not isinstance(value, str):
+                raise bad
+        else:
+            if value is None:  # an empty list in a params YAML arrives "not set"
+                value = []
+            if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
+                raise bad
+            try:
+                value = [float(v) for v in value]
+            except (TypeError, ValueError):
+                raise bad from None
+            if not all(math.isfinite(v) for v in value):
+                raise bad
+            if self.length is not None and len(value) not in (0, self.length):
+                raise bad
+        if self.choices and value not in self.choices:
+            raise bad
+        if kind in (int, float):
+            if self.minimum is not None and (value < self.minimum or (
+                    self.exclusive_minimum and value == self.minimum)):
+                raise bad
+            if self.maximum is not None and value > self.maximum:
+                raise bad
+        if kind is list:
+            for v in value:
+                if self.minimum is not None and (v < self.minimum or (
+                        self.exclusive_minimum and v == self.minimum)):
+                    raise bad
+                if self.maximum is not None and v > self.maximum:
+                    raise bad
+        return value
+
+    def descriptor(self) -> ParameterDescriptor:
+        d = ParameterDescriptor(
+            name=self.name,
+            description=self.description + (f" [{self.unit}]" if self.unit else ""),
+            additional_constraints=f"allowed: {self.allowed()}",
+            read_only=self.read_only, dynamic_typing=True)
+        if self.kind is float and (self.minimum is not None or self.maximum is not None):
+            d.floating_point_range = [FloatingPointRange(
+                from_value=float(self.minimum if self.minimum is not None else -1e300),
+                to_value=float(self.maximum if self.maximum is not None else 1e300), step=0.0)]
+        if self.kind is int and (self.minimum is not None or self.maximum is not None):
+            d.integer_range = [IntegerRange(
+                from_value=int(self.minimum if self.minimum is not None else -(2 ** 62)),
+                to_value=int(self.maximum if self.maximum is not None else 2 ** 62), step=1)]
+        return d
+
+
+def spec(name: str, default: Any, description: str, **kw: Any) -> ParamSpec:
+    """Shorthand for :class:`ParamSpec`."""
+    return ParamSpec(name, default, description, **kw)
+
+
+# Parameters every node shares (those that differ by mode or clock).
+COMMON = (
+    spec("mode", "pump", "drive: two variable-speed pumps or a zero-lapped servo valve",
+         choices=("pump", "valve")),
+    spec("clock", "lockstep", "lockstep: the plant publishes /clock and steps when the "
+         "command arrives; realtime: 1 kHz wall clock", choices=("lockstep", "realtime")),
+    spec("params_file", "", "rig parameter file (YAML, `hydro params show`); empty: defaults"),
+    spec("executor", "events", "rclpy executor: events (rclpy.experimental.EventsExecutor) "
+         "or single (SingleThreadedExecutor)", choices=("events", "single")),
+)
+
+
+def declare(node: Node, specs: Sequence[ParamSpec], *,
+            on_change: Callable[[dict[str, Any]], str | None] | None = None) -> dict[str, Any]:
+    """Declare ``specs`` on ``node`` and return their validated values.
+
+    Raises
+    ------
+    ParameterError
+        For a value out of range or of the wrong type, or a parameter the node does
+        not have (from a params file or ``-p``), naming the parameter and what it takes.
+    on_change
+        Called with ``{name: new value}`` (already type/range checked) when writable
+        parameters are set at run time; it returns ``None`` to accept or a reason to
+        reject.
+    """
+    values: dict[str, Any] = {}
+    by_name = {s.name: s for s in specs}
+    overrides = getattr(node, "_parameter_overrides", {}) or {}
+    unknown = sorted(n for n in overrides if n not in by_name and n not in IGNORED
+                     and not n.startswith("qos_overrides."))
+    if unknown:
+        raise ParameterError(f"unknown parameter(s) {', '.join(repr(u) for u in unknown)} for "
+                             f"node {node.get_name()} (allowed: {', '.join(sorted(by_name))})")
+    for s in specs:
+        if s.name in overrides:
+            given = overrides[s.name].value
+            values[s.name] = s.check(given)
+        else:
+            values[s.name] = s.default
+        node.declare_parameter(s.name, values[s.name], s.descriptor())
+
+    def _validate(params: list[Any]) -> SetParametersResult:
+        changed = {}
+        for p in params:
+            s = by_name.get(p.name)
+            if s is None:
+                continue
+            try:
+                changed[p.name] = s.check(p.value)
+            except ParameterError as err:
+                return SetParametersResult(successful=False, reason=str(err))
+        if changed and on_change is not None:
+            reason = on_change(changed)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(_validate)
+    return values
+
+
+def make_executor(kind: str) -> Any:
+    """``events`` -> :class:`rclpy.experimental.EventsExecutor`, ``single`` -> stock."""
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
+def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, *,
+             name: str) -> int:
+    """The ``main`` of a node: build it, spin it, shut down cleanly; the exit status.
+
+    ``factory`` builds the node (after :func:`rclpy.init`); it raises
+    :class:`HydroError` for bad parameters (exit status 2, message on stderr). The node
+    may define ``executor_kind`` (default ``events``), ``close()`` (called on every
+    way out) and ``exit_code`` (returned after a normal end, default 0).
+    """
+    rclpy.init(args=list(args) if args is not None else None)
+    node = None
+    try:
+        node = factory()
+        executor = make_executor(getattr(node, "executor_kind", "events"))
+        executor.add_node(node)
+        node.executor_ref = executor
+        # EventsExecutor.spin() does not return when SIGINT/SIGTERM shut the context
+        # down (seen with rclpy 7.1.6); spin_once with a timeout checks the context.
+        while rclpy.ok():
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except RuntimeError:
+                if rclpy.ok():
+                    raise
+                break  # the context went down under a callback (SIGINT during a take)
+    except HydroError as err:
+        print(f"{name}: error: {err}", file=sys.stderr, flush=True)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            try:
+                node.destroy_node()
+            except Exception:  # noqa: BLE001 - best effort at shutdown
+                pass
+        rclpy.try_shutdown()
+    return int(getattr(node, "exit_code", 0) or 0)

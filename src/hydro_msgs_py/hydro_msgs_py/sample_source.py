@@ -1,0 +1,251 @@
+"""What the simulated plant and the DAQ bridge share: they are the graph's sample source.
+
+A *sample source* publishes the rig's measurements at 1 kHz and applies the actuator
+command the controller sends back for each sample. :class:`MeasurementPublisher` holds
+the measurement publishers; :class:`SampleLoop` is the timing protocol of both clocks
+(see ``plant_node``'s documentation) as a plain object the node owns:
+
+* ``lockstep``: :meth:`SampleLoop.try_start` (from a 10 ms timer) sends sample 0 once
+  the graph is connected and resends the current sample when no command comes;
+  :meth:`SampleLoop.on_command` applies the command stamped with the current sample,
+  advances and sends the next one.
+* ``realtime``: :meth:`SampleLoop.run_realtime` (its own thread) ticks at 1 kHz on the
+  wall clock, applies the newest command that arrived for the previous sample (or holds
+  the last one, a missed deadline), and sends the new sample; latency from the sample's
+  stamp to the command's arrival and missed deadlines are counted.
+
+The node supplies three callables: ``send(k, ns)`` publishes sample k, ``apply(command)``
+advances its plant (or writes its outputs) with a command, and ``finish()`` ends the run.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import FluidPressure, JointState
+
+from hydro_msgs_py import interface as hi
+
+__all__ = ["MeasurementPublisher", "SampleLoop", "set_timer_slack_ns"]
+
+PERIOD_NS = hi.SAMPLE_PERIOD_NS
+
+
+def set_timer_slack_ns(ns: int) -> None:
+    """Linux: tighten this thread's timer slack (prctl PR_SET_TIMERSLACK) so that sleeps
+    wake within about ``ns``; a no-op elsewhere."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).prctl(29, ns, 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+
+
+class MeasurementPublisher:
+    """The measurement topics of one drive on ``node``, published from model units.
+
+    ``publish(ns, z, truth=None)`` takes the measured channels
+    ``z = [x mm, p_a MPa, p_b MPa, p_s MPa, aux0, aux1]`` (aux: pump speeds rev/s, or the
+    spool position V and 0) and, optionally, a true model state row.
+    """
+
+    def __init__(self, node: Node, mode: str, msgs: hi.Messages, *, clock: bool,
+                 truth: bool) -> None:
+        self.mode = mode
+        self.msgs = msgs
+        self.pub_clock = node.create_publisher(Clock, hi.CLOCK, hi.CLOCK_QOS) if clock else None
+        self.pub_x = node.create_publisher(JointState, hi.ROD_POSITION, hi.DATA_QOS)
+        self.pub_pa = node.create_publisher(FluidPressure, hi.PRESSURE_A, hi.DATA_QOS)
+        self.pub_pb = node.create_publisher(FluidPressure, hi.PRESSURE_B, hi.DATA_QOS)
+        if mode == "pump":
+            self.pub_drive = node.create_publisher(JointState, hi.PUMP_SPEED, hi.DATA_QOS)
+            self.pub_ps = None
+        else:
+            self.pub_ps = node.create_publisher(FluidPressure, hi.PRESSURE_SUPPLY, hi.DATA_QOS)
+            self.pub_drive = node.create_publisher(JointState, hi.SPOOL_POSITION, hi.DATA_QOS)
+        self.pub_truth = node.create_publisher(JointState, hi.SIM_STATE, hi.DATA_QOS) \
+            if truth else None
+
+    def subscribers(self) -> int:
+        """Subscribers of the rod position (the estimator, a recorder, ...)."""
+        return self.pub_x.get_subscription_count()
+
+    def publish(self, ns: int, z: Any, truth: Any = None) -> None:
+        m = self.msgs
+        # the estimator's inputs first: they start the loop's critical path
+        self.pub_x.publish(m.rod_position(ns, z[0]))
+        self.pub_pa.publish(m.pressure(ns, z[1], key="chamber_a"))
+        self.pub_pb.publish(m.pressure(ns, z[2], key="chamber_b"))
+        if self.pub_clock is not None:
+            self.pub_clock.publish(m.clock(ns))
+        if self.mode == "pump":
+            self.pub_drive.publish(m.pump_speeds(ns, z[4], z[5]))
+        else:
+            self.pub_ps.publish(m.pressure(ns, z[3], key="supply"))  # type: ignore[union-attr]
+            self.pub_drive.publish(m.spool(ns, z[4]))
+        if self.pub_truth is not None and truth is not None:
+            self.pub_truth.publish(m.sim_state(ns, self.mode, truth))
+
+
+class SampleLoop:
+    """The lockstep / realtime protocol of a sample source (see the module docstring).
+
+    Parameters
+    ----------
+    lockstep
+        The clock.
+    send, apply, finish
+        The node's callables (see the module docstring).
+    duration_ns
+        End of the run (0: run until stopped).
+    resend_ns
+        Lockstep: resend the current sample after this silence.
+    """
+
+    def __init__(self, *, lockstep: bool, send: Callable[[int, int], None],
+                 apply: Callable[[np.ndarray], None], finish: Callable[[], None],
+                 duration_ns: int = 0, resend_ns: int = 500_000_000) -> None:
+        self.lockstep = lockstep
+        self.send_sample = send
+        self.apply = apply
+        self.finish = finish
+        self.duration_ns = duration_ns
+        self.resend_ns = resend_ns
+        self.k = 0  # the current sample (whose command is awaited)
+        self.t0 = 0  # realtime: stamp of sample 0
+        self.state = "waiting"
+        self.command = np.zeros(2)
+        self.counts = {"stale_commands": 0, "future_commands": 0, "invalid_commands": 0,
+                       "resends": 0, "missed_deadlines": 0, "max_consecutive_misses": 0}
+        self.latencies = np.zeros(1 << 20)  # ring buffer [ns]
+        self.n_latency = 0
+        self.last_sent = time.monotonic_ns()
+        self.running_since: float | None = None
+        self.ended: float | None = None
+        self._arrived_for = -1
+        self._misses_in_row = 0
+        self._lock = threading.Lock()
+        self.stop_event = threading.Event()
+
+    # ------------------------------------------------------------------ common
+    def send(self, k: int) -> None:
+        ns = self.t0 + k * PERIOD_NS
+        self.send_sample(k, ns)
+        self.last_sent = time.monotonic_ns()
+
+    def start(self) -> None:
+        """Begin the run (lockstep: sample 0 goes out now)."""
+        self.state = "running"
+        self.running_since = time.monotonic()
+        if self.lockstep:
+            self.send(0)
+
+    def end(self) -> None:
+        """Mark the run ended (the node's ``finish`` follows)."""
+        if self.state != "done":
+            self.state = "done"
+            self.ended = time.monotonic()
+            self.stop_event.set()
+
+    def on_command(self, ns: int, command: np.ndarray | None) -> None:
+        """A command stamped ``ns`` (None: not finite/complete, counted and ignored)."""
+        if command is None:
+            self.counts["invalid_commands"] += 1
+            return
+        if self.lockstep:
+            self._lockstep_command(ns, command)
+        else:
+            self._realtime_command(ns, command)
+
+    # ------------------------------------------------------------------ lockstep
+    def resend_if_quiet(self) -> None:
+        """Lockstep: send the current sample again after ``resend_ns`` of silence."""
+        if self.state == "running" and time.monotonic_ns() - self.last_sent > self.resend_ns:
+            self.counts["resends"] += 1
+            self.send(self.k)
+
+    def _lockstep_command(self, ns: int, command: np.ndarray) -> None:
+        expected = self.k * PERIOD_NS
+        if self.state != "running" or ns < expected:
+            self.counts["stale_commands"] += 1
+            return
+        if ns > expected:
+            self.counts["future_commands"] += 1
+            return
+        self.command[:] = command
+        self.apply(self.command)
+        self.k += 1
+        self.send(self.k)
+        if self.duration_ns and self.k * PERIOD_NS >= self.duration_ns:
+            self.end()
+            self.finish()
+
+    # ------------------------------------------------------------------ realtime
+    def _realtime_command(self, ns: int, command: np.ndarray) -> None:
+        now = time.time_ns()
+        k = (ns - self.t0) // PERIOD_NS
+        with self._lock:
+            if self.state != "running" or k < self._arrived_for or k > self.k:
+                self.counts["stale_commands"] += 1
+                return
+            self.command[:] = command
+            self._arrived_for = int(k)
+        self.latencies[self.n_latency % self.latencies.size] = now - ns
+        self.n_latency += 1
+
+    def run_realtime(self, *, delay_s: float = 0.2) -> None:
+        """The 1 kHz loop (call in a thread, after :meth:`start` conditions are met)."""
+        set_timer_slack_ns(10_000)
+        self.t0 = (time.time_ns() // PERIOD_NS + int(delay_s * 1000)) * PERIOD_NS
+        self.state = "running"
+        self.running_since = time.monotonic() + delay_s
+        k = 0
+        while not self.stop_event.is_set():
+            deadline = self.t0 + k * PERIOD_NS
+            remaining = (deadline - time.time_ns()) * 1e-9
+            if remaining > 0:
+                time.sleep(remaining)
+            if k > 0:
+                with self._lock:
+                    on_time = self._arrived_for >= k - 1
+                    command = self.command.copy()
+                if not on_time and self._arrived_for >= 0:  # from the first command on
+                    self.counts["missed_deadlines"] += 1
+                    self._misses_in_row += 1
+                    self.counts["max_consecutive_misses"] = max(
+                        self.counts["max_consecutive_misses"], self._misses_in_row)
+                else:
+                    self._misses_in_row = 0
+                self.apply(command)
+            self.k = k
+            self.send(k)
+            if self.duration_ns and k * PERIOD_NS >= self.duration_ns:
+                self.end()
+                self.finish()
+                return
+            k += 1
+
+    # ------------------------------------------------------------------ report
+    def stats(self) -> dict[str, Any]:
+        """Counters; realtime: the latency distribution [us] and the missed ratio."""
+        out: dict[str, Any] = {"clock": "lockstep" if self.lockstep else "realtime",
+                               "samples": self.k, "state": self.state, **self.counts}
+        if self.running_since is not None:
+            wall = (self.ended or time.monotonic()) - self.running_since
+            out["running_wall_s"] = wall
+            out["steps_per_s"] = self.k / wall if wall > 0 else 0.0
+        n = min(self.n_latency, self.latencies.size)
+        if n:
+            lat = self.latencies[:n] * 1e-3
+            out.update(latency_p50_us=float(np.percentile(lat, 50)),
+                       latency_p99_us=float(np.percentile(lat, 99)),
+                       latency_max_us=float(np.max(lat)), latency_count=n,
+                       missed_ratio=self.counts["missed_deadlines"] / max(self.k, 1))
+        return out

@@ -1,0 +1,180 @@
+"""plant_node: the simulated rig — the nonlinear model behind its transducers, at 1 kHz.
+
+Publishes what the rig's transducers and drives report (rod position, chamber and
+supply pressures, pump speeds or spool position; noisy and quantised by
+:class:`hydro_plant.sensors.SensorModel`), and the simulation's true state; takes the
+actuator command (pump speeds or spool command) with a zero-order hold.
+
+Two clocks (parameter ``clock``), the protocol of
+:class:`hydro_msgs_py.sample_source.SampleLoop`:
+
+* ``lockstep``: the plant publishes ``/clock``. Sample k (stamp ``k * 1 ms``) goes
+  out once every expected subscriber is connected; the plant advances to sample k+1
+  only when the command stamped ``k`` arrives — as fast as the graph computes, and
+  the same seed gives the same run. A sample is sent again if no command comes within
+  ``resend_timeout`` (receivers pass the resend on and drop duplicate stamps).
+* ``realtime``: a 1 kHz wall-clock loop; each tick applies the command that arrived for
+  the previous sample (or holds the last one: a missed deadline) and publishes the new
+  sample. Latency (sensor stamp to command arrival) and missed deadlines are counted
+  and published on ``/diagnostics`` and, at the end, in ``stats_file``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+from typing import Any
+
+import numpy as np
+import rclpy
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from hydro_msgs_py import interface as hi
+from hydro_msgs_py.node_support import COMMON, declare, run_node, spec
+from hydro_msgs_py.sample_source import MeasurementPublisher, SampleLoop
+from hydro_plant.params import load_params
+from hydro_plant.plant import Plant
+from hydro_plant.sensors import SensorModel
+
+SPECS = COMMON + (
+    spec("seed", 0, "noise seed of the transducers", minimum=0),
+    spec("p_sum", 12.0, "pump drive: chamber pressure sum of the initial state", unit="MPa",
+         minimum=0.0, maximum=40.0),
+    spec("supply_pressure", 8.3, "valve drive: relief valve set pressure", unit="MPa",
+         minimum=0.0, exclusive_minimum=True, maximum=35.0),
+    spec("duration", 0.0, "stop after this much time; 0 = run until stopped", unit="s",
+         minimum=0.0),
+    spec("publish_truth", True, "publish the true state on /hydro/sim/state"),
+    spec("expected_subscribers", 1, "subscribers of the rod position to wait for before the "
+         "first sample", minimum=0, maximum=100),
+    spec("resend_timeout", 0.5, "lockstep: send a sample again when no command came within",
+         unit="s", minimum=0.01, maximum=60.0),
+    spec("start_timeout", 60.0, "give up when the graph is not connected within", unit="s",
+         minimum=0.1),
+    spec("stats_file", "", "write loop statistics (JSON) here when the run ends"),
+    spec("diagnostics_period", 0.5, "diagnostics publication period", unit="s",
+         minimum=0.05, maximum=60.0),
+)
+
+
+def parse_command(msgs: hi.Messages, mode: str, msg: JointState) -> np.ndarray | None:
+    """A command message in model units ([n1, n2] rev/s or [u V, 0]); None if unusable."""
+    if mode == "pump":
+        n1, n2 = msgs.read_pump_speeds(msg)
+        return np.array([n1, n2]) if math.isfinite(n1) and math.isfinite(n2) else None
+    u = msgs.read_spool(msg)
+    return np.array([u, 0.0]) if math.isfinite(u) else None
+
+
+class PlantNode(Node):
+    """The simulated rig (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__("plant")
+        p = declare(self, SPECS)
+        self.mode: str = p["mode"]
+        self.lockstep = p["clock"] == "lockstep"
+        self.executor_kind = p["executor"]
+        rig = load_params(p["params_file"] or None)
+        if self.mode == "valve":
+            rig = rig.with_values({"valve_circuit": {"relief_pressure_MPa": p["supply_pressure"]}})
+        self.plant = Plant(rig, self.mode, p_sum=p["p_sum"])
+        self.sensors = SensorModel(rig, seed=p["seed"])
+        self.msgs = hi.Messages(area_a_mm2=rig.cylinder.area_a_mm2,
+                                area_b_mm2=rig.cylinder.area_b_mm2,
+                                pressure_variance_mpa2=rig.sensors.pressure_a_noise_variance_MPa2)
+        self.expected_subscribers = p["expected_subscribers"]
+        self.start_timeout = p["start_timeout"]
+        self.stats_file = p["stats_file"]
+        self.exit_code = 0
+        self.out = MeasurementPublisher(self, self.mode, self.msgs, clock=self.lockstep,
+                                        truth=p["publish_truth"])
+        self.pub_diag = self.create_publisher(hi.DiagnosticArray, hi.DIAGNOSTICS,
+                                              hi.DIAGNOSTICS_QOS)
+        self.loop = SampleLoop(lockstep=self.lockstep, send=self.send, apply=self.plant.step,
+                               finish=self.finish, duration_ns=int(round(p["duration"] * 1e9)),
+                               resend_ns=int(p["resend_timeout"] * 1e9))
+        self.sub_cmd = self.create_subscription(
+            JointState, hi.command_topic(self.mode),
+            lambda m: self.loop.on_command(hi.stamp_ns(m.header.stamp),
+                                           parse_command(self.msgs, self.mode, m)),
+            hi.input_qos(p["clock"]))
+        self.started = time.monotonic()
+        self._thread: threading.Thread | None = None
+        self.create_timer(p["diagnostics_period"], self.publish_diagnostics)
+        self._start_timer = self.create_timer(0.01, self.tick)
+        self.get_logger().info(f"{self.mode} plant, {p['clock']} clock, "
+                               f"{self.plant.substeps} RK4 sub-steps per sample")
+
+    def send(self, k: int, ns: int) -> None:
+        """Publish the transducer readings (and the truth) of the current state."""
+        state = self.plant.state
+        self.out.publish(ns, self.sensors.measure(state), state)
+
+    def tick(self) -> None:
+        """10 ms: start once the graph is connected; lockstep: resend on silence."""
+        loop = self.loop
+        if loop.state == "waiting":
+            if (self.sub_cmd.get_publisher_count() >= 1
+                    and self.out.subscribers() >= self.expected_subscribers):
+                if self.lockstep:
+                    loop.start()
+                else:
+                    loop.state = "starting"
+                    self._thread = threading.Thread(target=loop.run_realtime,
+                                                    name="plant-1kHz", daemon=True)
+                    self._thread.start()
+            elif time.monotonic() - self.started > self.start_timeout:
+                self.get_logger().error(
+                    f"graph not connected within {self.start_timeout:g} s (command publishers "
+                    f"{self.sub_cmd.get_publisher_count()}, measurement subscribers "
+                    f"{self.out.subscribers()} of {self.expected_subscribers})")
+                self.finish(exit_code=1)
+        elif self.lockstep:
+            loop.resend_if_quiet()
+
+    def stats(self) -> dict[str, Any]:
+        return {"mode": self.mode, **self.loop.stats()}
+
+    def publish_diagnostics(self) -> None:
+        state = self.loop.state
+        level = hi.OK if state in ("running", "done") else hi.WARN
+        values = self.stats()
+        values["sim_time_s"] = self.loop.k * hi.SAMPLE_PERIOD_NS * 1e-9
+        self.pub_diag.publish(hi.diagnostics(
+            self.get_clock().now().nanoseconds, "hydro/plant", level, state, values,
+            hardware_id=f"sim-{self.mode}"))
+
+    def finish(self, *, exit_code: int = 0) -> None:
+        """End of the run: last diagnostics, statistics file, stop spinning."""
+        self.loop.end()
+        if exit_code:
+            self.loop.state = "failed"
+        self.exit_code = exit_code
+        self.publish_diagnostics()
+        self.write_stats()
+        self.get_logger().info(f"run ended at sample {self.loop.k}: {self.loop.state}")
+        rclpy.try_shutdown()
+
+    def write_stats(self) -> None:
+        if self.stats_file:
+            with open(self.stats_file, "w", encoding="utf-8") as f:
+                json.dump(self.stats(), f, indent=1)
+
+    def close(self) -> None:
+        self.loop.stop_event.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=1.0)
+        self.write_stats()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``plant_node`` (``ros2 run hydro_plant plant_node``)."""
+    return run_node(PlantNode, args, name="plant_node")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
