@@ -110,3 +110,14 @@ def test_unknown_mode_is_refused() -> None:
 def test_pump_law_is_a_pumplaw() -> None:
     assert isinstance(make_law(P, "pump"), PumpLaw)
     assert np.all(np.isfinite(make_law(P, "pump").K))
+
+
+@pytest.mark.parametrize("mode", ["pump", "valve"])
+def test_reference_outside_the_stroke_is_held_inside(mode: str) -> None:
+    law = make_law(P, mode, LawConfig(reference_margin=2.0))
+    pls = P.static_load_pressure_MPa
+    far = law.command(250.0, 98.0, 0.0, pls)  # 250 mm: beyond the 100 mm stroke
+    law2 = make_law(P, mode, LawConfig(reference_margin=2.0))
+    at_limit = law2.command(98.0, 98.0, 0.0, pls)
+    assert np.allclose(far, at_limit)  # the same as asking for the limit (98 mm)
+    assert law.status.reference_clamped == 1 and law2.status.reference_clamped == 0

@@ -17,6 +17,9 @@ the pressure loop is not upset; the spool command at +-10 V) and are counted.
 
 Open loop: the reference is a drive voltage — the servo drive's speed command for
 pump 2 (pump 1 follows by (3.4), the offsets still pressurise), or the spool command.
+
+A position reference outside the stroke (less ``reference_margin`` at each end) is held
+at the nearest limit and counted: the law never asks for the end stops.
 """
 
 from __future__ import annotations
@@ -74,6 +77,8 @@ class LawConfig:
         :mod:`hydro_controller.design`).
     sample_time : float
         Control period [s].
+    reference_margin : float
+        Position references are kept this far inside the stroke [mm].
     """
 
     law: str = "state_feedback"
@@ -87,6 +92,7 @@ class LawConfig:
     dead_band: float = 0.0
     design: str = "continuous"
     sample_time: float = 1e-3
+    reference_margin: float = 2.0
 
     def __post_init__(self) -> None:
         if self.design not in DESIGNS:
@@ -106,6 +112,9 @@ class LawConfig:
         if not (math.isfinite(self.dead_band) and 0 <= self.dead_band <= 1):
             raise ParameterError(f"dead_band = {self.dead_band!r} V is out of range "
                                  f"(allowed: 0 to 1)")
+        if not (math.isfinite(self.reference_margin) and 0 <= self.reference_margin <= 20):
+            raise ParameterError(f"reference_margin = {self.reference_margin!r} mm is out of "
+                                 f"range (allowed: 0 to 20)")
         if not math.isfinite(self.proportional_gain):
             raise ParameterError(f"proportional_gain = {self.proportional_gain!r} is not finite")
 
@@ -117,6 +126,21 @@ class LawStatus:
     steps: int = 0
     saturated: int = 0  #: samples with an actuator at its limit
     switches: int = 0  #: valve: gain-set changes
+    reference_clamped: int = 0  #: position references held inside the stroke
+
+
+class _ReferenceLimits:
+    """Keeps position references inside the stroke (both laws)."""
+
+    def __init__(self, params: RigParams, config: LawConfig) -> None:
+        self.low = config.reference_margin
+        self.high = params.cylinder.stroke_mm - config.reference_margin
+
+    def clamp(self, reference: float, status: LawStatus) -> float:
+        if reference < self.low or reference > self.high:
+            status.reference_clamped += 1
+            return min(max(reference, self.low), self.high)
+        return reference
 
 
 class PumpLaw:
@@ -144,6 +168,7 @@ class PumpLaw:
                            (self.max_speed - self.n1o) / (self.gamma - 1)))
         self._n2_range = (max(-self.max_speed - self.n2o, lo1), min(self.max_speed - self.n2o, hi1))
         self.status = LawStatus()
+        self.limits = _ReferenceLimits(params, config)
         self.output = np.zeros(2)
 
     def command(self, reference: float, x: float, v: float, p_load: float) -> Array:
@@ -163,6 +188,7 @@ class PumpLaw:
             n2 = reference * self.volt_to_speed
         else:
             K = self.K
+            reference = self.limits.clamp(reference, status)
             n2 = -(K[0] * (x - reference) + K[1] * v + K[2] * (p_load - self.p_static))  # (4.27)
         lo, hi = self._n2_range
         if n2 < lo or n2 > hi or not math.isfinite(n2):
@@ -198,6 +224,7 @@ class ValveLaw:
         self.extending = True  # gain set in use; u_{-1} = 0 >= 0 selects K_ext
         self.previous = 0.0
         self.status = LawStatus()
+        self.limits = _ReferenceLimits(params, config)
 
     def command(self, reference: float, x: float, v: float, p_load: float) -> float:
         """Spool command [V]; arguments as :meth:`PumpLaw.command` (open loop: V)."""
@@ -214,7 +241,7 @@ class ValveLaw:
                 self.extending = True
                 status.switches += 1
             K = self.K_ext if self.extending else self.K_ret
-            e = x - reference
+            e = x - self.limits.clamp(reference, status)
             u = -(K[0] * e + K[1] * v + K[2] * (p_load - self.p_static))
             self.previous = u
             if abs(u) < db:

@@ -52,6 +52,8 @@ SPECS = COMMON + (
          minimum=0.0, maximum=10.0),
     spec("dead_band", 0.0, "valve drive: gain switching hysteresis and zero band (5.3)",
          unit="V", minimum=0.0, maximum=1.0, read_only=False),
+    spec("reference_margin", 0.002, "position references are held this far inside the stroke",
+         unit="m", minimum=0.0, maximum=0.02),
     spec("diagnostics_period", 0.5, "diagnostics publication period", unit="s",
          minimum=0.05, maximum=60.0),
 )
@@ -96,7 +98,8 @@ class ControllerNode(Node):
                                proportional_gain=p["proportional_gain"], p_sum=p["p_sum"],
                                static_load_compensation=p["static_load_compensation"],
                                supply_pressure=p["supply_pressure"],
-                               spool_position=p["spool_position"], dead_band=p["dead_band"])
+                               spool_position=p["spool_position"], dead_band=p["dead_band"],
+                               reference_margin=p["reference_margin"] * 1e3)
             return make_law(self.rig, self.mode, config)
         except HydroError as err:
             raise ParameterError(f"controller parameters: {err}") from None
@@ -181,7 +184,8 @@ class ControllerNode(Node):
     def publish_diagnostics(self) -> None:
         s = self.law.status
         values = {**self.counts, "law_steps": s.steps, "saturated": s.saturated,
-                  "gain_switches": s.switches, "gains": self.gains()}
+                  "gain_switches": s.switches, "reference_clamped": s.reference_clamped,
+                  "gains": self.gains()}
         level = hi.WARN if s.saturated or self.counts["invalid_estimates"] else hi.OK
         self.pub_diag.publish(hi.diagnostics(
             self.get_clock().now().nanoseconds, "hydro/controller", level,

@@ -38,6 +38,15 @@ __all__ = ["NodeSpec", "LaunchResult", "graph_nodes", "write_params", "Graph", "
            "CLOCKS", "SOURCES"]
 
 CLOCKS = ("lockstep", "realtime")
+EXECUTABLES = {
+    "hydro_plant.node": "plant_node",
+    "hydro_daq.node": "daq_node",
+    "hydro_estimator.node": "estimator_node",
+    "hydro_controller.node": "controller_node",
+    "hydro_controller.reference_node": "reference_node",
+    "hydro_experiments.recorder_node": "recorder_node",
+    "hydro_experiments.player_node": "player_node",
+}
 SOURCES = ("sim", "daq-sim", "daq")
 STOP_TIMEOUT = 10.0  # [s] after SIGINT, before SIGKILL
 
@@ -54,6 +63,16 @@ class NodeSpec:
     module: str  #: ``python -m`` module (the node's entry point)
     parameters: dict[str, Any]
     role: str = "node"  #: ``source`` (plant/daq), ``node``, ``recorder``
+
+    @property
+    def package(self) -> str:
+        """The ROS package (``ros2 run <package> <executable>``)."""
+        return self.module.split(".")[0]
+
+    @property
+    def executable(self) -> str:
+        """The executable's name under ``lib/<package>``."""
+        return EXECUTABLES[self.module]
 
 
 @dataclass
@@ -106,7 +125,7 @@ def graph_nodes(config: RunConfig, *, clock: str = "lockstep", source: str = "si
             "proportional_gain": law.proportional_gain, "p_sum": law.p_sum,
             "static_load_compensation": law.static_load_compensation,
             "supply_pressure": law.supply_pressure, "spool_position": law.spool_position,
-            "dead_band": law.dead_band}),
+            "dead_band": law.dead_band, "reference_margin": law.reference_margin * M_PER_MM}),
         NodeSpec("reference", "hydro_controller.reference_node", {
             **common, "signal": ref.kind, "unit": "V" if ref.unit == "V" else "m",
             "amplitude": ref.amplitude * si, "offset": ref.offset * si,
