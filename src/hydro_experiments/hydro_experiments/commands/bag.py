@@ -1,8 +1,11 @@
-"""``hydro bag info`` and ``hydro bag reindex``: what ``ros2 bag info`` / ``reindex`` do.
+"""``hydro bag info|reindex|play``: what ``ros2 bag info`` / ``reindex`` / ``play`` do.
 
 ``info`` summarises a bag (``--stamps`` also checks every stamped topic's header stamps
 for dropped, duplicate and out-of-order samples); ``reindex`` repairs a bag whose
-recorder was killed, in place or into ``--out``.
+recorder was killed, in place or into ``--out``; ``play`` replays a bag on the graph
+with its original timing: it runs :mod:`hydro_experiments.player_node` in this process
+(rclpy is imported only then), so Ctrl-C stops the playback cleanly, and a bad option
+is reported as ``player_node: error: ...`` with exit status 2.
 """
 
 from __future__ import annotations
@@ -48,6 +51,26 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                      help="in place: keep the original file as <name>.mcap.orig")
     rei.add_argument("--json", action="store_true", help="one JSON object on stdout")
     rei.set_defaults(run=run_reindex)
+
+    play = psub.add_parser("play", help="replay a bag on the graph with its original timing")
+    play.add_argument("bag", metavar="DIR", help="bag directory")
+    play.add_argument("--rate", type=float, default=1.0, metavar="R",
+                      help="speed factor on the recorded timing (default 1; 0: as fast as "
+                           "possible)")
+    play.add_argument("--topics", nargs="+", metavar="T", default=[],
+                      help="play only these topics (default all)")
+    play.add_argument("--remap-prefix", default="", metavar="P",
+                      help="publish /hydro/x as P/hydro/x (e.g. /replay, next to a live "
+                           "graph)")
+    play.add_argument("--loop", action="store_true", help="play again and again until Ctrl-C")
+    play.add_argument("--start-offset", type=float, default=0.0, metavar="S",
+                      help="skip the first S seconds of the bag")
+    play.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
+                      help="start when every /hydro topic has N subscribers (default 0: "
+                           "at once)")
+    play.add_argument("--stats-file", default="", metavar="FILE",
+                      help="write playback statistics (JSON, timing lateness) here")
+    play.set_defaults(run=run_play)
 
 
 def _time(ns: int | None) -> str:
@@ -102,8 +125,11 @@ def info_table(info: BagInfo, stamps: dict[str, StampReport] | None = None) -> s
 
 
 def _stamps(path: str, period_ns: int) -> dict[str, StampReport]:
+    """Stamp reports of the topics on the sample grid (not /diagnostics: its stamps are
+    publication times)."""
     return {topic: check_stamps(a.stamp, period_ns=period_ns)
-            for topic, a in read_arrays(path).items() if a.stamp is not None}
+            for topic, a in read_arrays(path).items()
+            if a.stamp is not None and topic != "/diagnostics"}
 
 
 def run_info(args: argparse.Namespace) -> int:
@@ -141,3 +167,29 @@ def run_reindex(args: argparse.Namespace) -> int:
     report = reindex(args.bag, out=args.out, keep_original=args.keep_original)
     print(json.dumps(report.to_dict()) if args.json else reindex_table(report))
     return 0
+
+
+def play_ros_args(args: argparse.Namespace) -> list[str]:
+    """The ``--ros-args`` of ``player_node`` for ``hydro bag play`` options.
+
+    Values are written as JSON, which the ROS argument parser reads as YAML, so a bag
+    directory named ``2024`` stays a string.
+    """
+    params: dict[str, object] = {
+        "bag": str(args.bag), "rate": float(args.rate), "topics": list(args.topics),
+        "remap_prefix": args.remap_prefix, "loop": bool(args.loop),
+        "start_offset": float(args.start_offset),
+        "wait_for_subscribers": int(args.wait_for_subscribers),
+        "stats_file": args.stats_file}
+    out = ["--ros-args"]
+    for name, value in params.items():
+        if value == []:
+            continue  # an empty list has no type on the command line; [] is the default
+        out += ["-p", f"{name}:={json.dumps(value)}"]
+    return out
+
+
+def run_play(args: argparse.Namespace) -> int:
+    from hydro_experiments import player_node  # imports rclpy: only when playing
+
+    return player_node.main(play_ros_args(args))

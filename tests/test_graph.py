@@ -1,0 +1,157 @@
+"""The node graph: lockstep runs against the offline simulator, determinism, realtime,
+bad parameters, shutdown, and no DDS traffic off this host."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from hydro_experiments.launch import launch
+from hydro_experiments.records import records_from_bag
+from hydro_experiments.runconfig import run_config
+from hydro_experiments.simulate import simulate
+from support.graph import RtpsCapture, run_node_expecting_exit
+
+pytestmark = pytest.mark.graph
+
+
+def _run(tmp_path, name: str, **kw):
+    mode = kw.pop("mode")
+    clock = kw.pop("clock", "lockstep")
+    config = run_config(mode=mode, **kw)
+    result = launch(config, clock=clock, record=tmp_path / f"{name}_bag",
+                    workdir=tmp_path / f"{name}_work")
+    assert result.ok, result.message
+    return config, result, records_from_bag(tmp_path / f"{name}_bag")
+
+
+@pytest.mark.parametrize("mode", ["pump", "valve"])
+def test_lockstep_graph_equals_the_offline_simulator(tmp_path, ros_domain, mode) -> None:
+    config, result, graph = _run(tmp_path, "run", mode=mode, reference="chirp", duration=2.0,
+                                 seed=11)
+    offline = simulate(config)
+    n = len(offline["t"])
+    assert result.plant_stats["samples"] == n
+    resends = result.plant_stats["resends"]
+    for topic, report in graph["meta"]["stamps"].items():
+        assert report["missing"] == 0, topic
+        assert report["duplicates"] <= resends, topic  # a resent sample, received twice
+    rms = np.sqrt(np.mean((graph["x"][:n] - offline["x"]) ** 2))
+    assert rms < 1e-6  # [m]: the issue's bound is 1 um
+    np.testing.assert_array_equal(graph["x_meas"][:n], offline["x_meas"])  # same noise
+    assert np.sqrt(np.mean((graph["x_hat"][:n] - offline["x_hat"]) ** 2)) < 1e-9
+
+
+def test_two_lockstep_runs_give_identical_data(tmp_path, ros_domain) -> None:
+    _, _, a = _run(tmp_path, "a", mode="valve", reference="step", duration=1.0, seed=4)
+    _, _, b = _run(tmp_path, "b", mode="valve", reference="step", duration=1.0, seed=4)
+    for key in ("x", "x_meas", "x_hat", "v_hat", "p_a_hat", "p_b_hat", "u", "p_s"):
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+def test_realtime_run_counts_latency_and_deadlines(tmp_path, ros_domain) -> None:
+    config = run_config(mode="pump", reference="sine", duration=2.0)
+    result = launch(config, clock="realtime", workdir=tmp_path / "rt")
+    assert result.ok, result.message
+    s = result.plant_stats
+    assert s["samples"] == 2000
+    assert s["latency_count"] > 1500
+    assert 0 < s["latency_p50_us"] <= s["latency_p99_us"] <= s["latency_max_us"]
+    # counted (the figures on a quiet machine are the benchmark's, not a test's)
+    assert 0 <= s["max_consecutive_misses"] <= s["missed_deadlines"] <= s["samples"]
+    assert s["missed_ratio"] == pytest.approx(s["missed_deadlines"] / s["samples"])
+
+
+BAD = [
+    ("hydro_plant.node", ["-p", "mode:=hydraulic"], "parameter 'mode' = 'hydraulic' is not "
+     "allowed (allowed: one of pump, valve)"),
+    ("hydro_plant.node", ["-p", "duration:=-1.0"], "parameter 'duration' = -1.0"),
+    ("hydro_plant.node", ["-p", "no_such:=1"], "unknown parameter(s) 'no_such'"),
+    ("hydro_estimator.node", ["-p", "substeps:=0"], "parameter 'substeps' = 0"),
+    ("hydro_estimator.node", ["-p", "q_diagonal:=[1.0, 2.0]"], "parameter 'q_diagonal'"),
+    ("hydro_controller.node", ["-p", "bandwidth:=-5.0"], "parameter 'bandwidth' = -5.0"),
+    ("hydro_controller.node", ["-p", "poles:=[1.0, -600.0, -700.0]"], "parameter 'poles'"),
+    ("hydro_controller.node", ["-p", "clock:=wall"], "parameter 'clock' = 'wall'"),
+    ("hydro_controller.reference_node", ["-p", "amplitude:=-0.01"], "parameter 'amplitude'"),
+    ("hydro_controller.reference_node", ["-p", "signal:=ramp"], "parameter 'signal'"),
+]
+
+
+@pytest.mark.parametrize("module, args, message", BAD, ids=[f"{m}:{a[1]}" for m, a, _ in BAD])
+def test_nodes_refuse_bad_parameters(ros_domain, module, args, message) -> None:
+    result = run_node_expecting_exit(module, *args)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert message in result.stderr
+
+
+def test_node_refuses_a_params_file_that_is_not_yaml(tmp_path, ros_domain) -> None:
+    rig = tmp_path / "rig.yaml"
+    rig.write_text("cylinder: [unclosed\n")
+    result = run_node_expecting_exit("hydro_plant.node", "-p", f"params_file:={rig}")
+    assert result.returncode == 2
+    assert "is not valid YAML" in result.stderr
+
+
+def test_launch_fails_when_a_node_dies(tmp_path, ros_domain) -> None:
+    config = run_config(mode="pump", reference="sine", duration=30.0)
+    import threading
+
+    from hydro_experiments import launch as launch_module
+
+    killed = {}
+    original = launch_module.Graph.start
+
+    def start_and_kill_estimator(self):  # the estimator dies 2 s into the run
+        original(self)
+        pid = self.procs["estimator"].pid
+        threading.Timer(4.0, lambda: (os.kill(pid, signal.SIGKILL), killed.setdefault("pid", pid))).start()
+
+    launch_module.Graph.start = start_and_kill_estimator
+    try:
+        t0 = time.monotonic()
+        result = launch(config, workdir=tmp_path / "w", timeout=40)
+    finally:
+        launch_module.Graph.start = original
+    assert "pid" in killed
+    assert not result.ok
+    assert "estimator exited early" in result.message
+    assert time.monotonic() - t0 < 30  # noticed, not waited out
+    assert all(code is not None for code in result.exit_codes.values())  # all stopped
+
+
+def test_ctrl_c_stops_the_whole_graph(tmp_path, ros_domain) -> None:
+    cmd = [sys.executable, "-m", "hydro_experiments.cli", "launch", "--mode", "valve",
+           "--reference", "sine", "--duration", "300", "--workdir", str(tmp_path / "w")]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(8)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode != 0
+    pids = [int(p.split("pid ")[1].rstrip(")")) for p in err.splitlines()[0].split(", ")
+            if "pid " in p] if err.startswith("launch:") else []
+    assert pids, err
+    time.sleep(0.5)
+    for pid in pids:
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+
+
+def test_no_dds_traffic_leaves_the_host(tmp_path, ros_domain) -> None:
+    with RtpsCapture() as capture:
+        config = run_config(mode="pump", reference="step", duration=1.0)
+        result = launch(config, workdir=tmp_path / "w")
+    assert result.ok, result.message
+    assert capture.count == 0, f"{capture.count} RTPS packets on a non-loopback interface"
+    assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    _ = json
