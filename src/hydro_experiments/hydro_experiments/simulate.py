@@ -10,6 +10,10 @@ of tests, batch studies and benchmarks. Sample ``k`` (time ``t_k = k dt``):
    reference node);
 4. the plant advances to ``t_{k+1}`` with ``u_k`` held (plant node).
 
+Every value that crosses a topic in the graph passes here through the same SI round
+trip (:class:`hydro_msgs_py.units.Wire`), so a lockstep graph run and this loop compute
+the same numbers.
+
 :func:`simulate` returns 1 kHz records in SI (m, m/s, Pa gauge, rad/s, V); :func:`save`
 writes them as ``.npz``.
 """
@@ -29,7 +33,7 @@ from tqdm import tqdm
 from hydro_controller.laws import make_law
 from hydro_estimator import make_estimator
 from hydro_experiments.runconfig import RunConfig
-from hydro_msgs_py.units import M_PER_MM, PA_PER_MPA, RAD_S_PER_REV_S
+from hydro_msgs_py.units import M_PER_MM, PA_PER_MPA, RAD_S_PER_REV_S, Wire
 from hydro_plant.params import params_to_yaml
 from hydro_plant.plant import Plant
 from hydro_plant.sensors import SensorModel
@@ -78,12 +82,19 @@ def simulate(config: RunConfig, *, progress: bool | None = None) -> dict[str, An
     pump = mode == "pump"
     u_prev: Any = np.zeros(2) if pump else 0.0
     show = sys.stderr.isatty() if progress is None else progress
+    wire_ref = Wire.length_mm if config.reference.unit == "mm" else float
+    area_b = params.cylinder.area_b_mm2
+    z_wire = np.zeros(3)
     for k in tqdm(range(n), disable=not show, unit="sample", unit_scale=True, mininterval=0.5,
                   desc=f"simulate {mode}"):
         state = plant.state
         z = sensors.measure(state)
-        est = estimator.step(z[:3], u_prev)
-        command = law.command(reference[k], est.x, est.v, est.p_load)
+        z_wire[0] = Wire.length_mm(z[0])
+        z_wire[1] = Wire.pressure_mpa(z[1])
+        z_wire[2] = Wire.pressure_mpa(z[2])
+        est = estimator.step(z_wire, u_prev)
+        command = law.command(wire_ref(reference[k]), Wire.length_mm(est.x),
+                              Wire.length_mm(est.v), Wire.load_pressure_mpa(est.p_load, area_b))
         row = rec[k]
         row[0:5] = state[0:5]
         row[5:9] = z[0:4]
@@ -93,8 +104,8 @@ def simulate(config: RunConfig, *, progress: bool | None = None) -> dict[str, An
         row[12] = est.p_b
         row[13:15] = state[5:7]
         if pump:
-            u_prev = command.copy()
-            row[15:17] = u_prev
+            u_prev = np.array([Wire.speed_rev_s(command[0]), Wire.speed_rev_s(command[1])])
+            row[15:17] = command
             plant.step(u_prev)
         else:
             u_prev = float(command)

@@ -25,6 +25,8 @@ topic                                  type                         content (SI)
 ``/hydro/estimate/chamber_a/pressure`` sensor_msgs/FluidPressure    filtered chamber A, absolute [Pa]
 ``/hydro/estimate/chamber_b/pressure`` sensor_msgs/FluidPressure    filtered chamber B, absolute [Pa]
 ``/hydro/sim/state``                   sensor_msgs/JointState       simulation truth (see ``sim_state``)
+``/hydro/daq/outputs``                 sensor_msgs/JointState       DAQ bridge: volts written per output,
+                                                                    ``enable`` 1/0 (see ``daq_outputs``)
 ``/diagnostics``                       diagnostic_msgs/             node health, counters, loop timing
                                        DiagnosticArray
 =====================================  ===========================  ======================================
@@ -53,17 +55,22 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 
 from hydro_msgs_py.units import (
-    AMBIENT_PA,
     M_PER_MM,
     NS_PER_S,
     PA_PER_MPA,
     RAD_S_PER_REV_S,
+    absolute_pa_to_gauge_mpa,
+    gauge_mpa_to_absolute_pa,
+    m_to_mm,
+    mm_to_m,
+    rad_s_to_rev_s,
+    rev_s_to_rad_s,
 )
 
 __all__ = [
     "CLOCK", "ROD_POSITION", "PRESSURE_A", "PRESSURE_B", "PRESSURE_SUPPLY", "PUMP_SPEED",
     "SPOOL_POSITION", "PUMP_COMMAND", "SPOOL_COMMAND", "REFERENCE", "ESTIMATE",
-    "ESTIMATE_PRESSURE_A", "ESTIMATE_PRESSURE_B", "SIM_STATE", "DIAGNOSTICS",
+    "ESTIMATE_PRESSURE_A", "ESTIMATE_PRESSURE_B", "SIM_STATE", "DAQ_OUTPUTS", "DIAGNOSTICS",
     "DATA_QOS", "LATEST_QOS", "CLOCK_QOS", "DIAGNOSTICS_QOS", "input_qos", "FRAME_ID", "SAMPLE_PERIOD_NS",
     "TOPIC_TYPES", "topics_for_mode", "measurement_topics", "command_topic",
     "stamp_ns", "to_stamp", "Messages", "diagnostics", "OK", "WARN", "ERROR",
@@ -83,6 +90,7 @@ ESTIMATE = "/hydro/estimate"
 ESTIMATE_PRESSURE_A = "/hydro/estimate/chamber_a/pressure"
 ESTIMATE_PRESSURE_B = "/hydro/estimate/chamber_b/pressure"
 SIM_STATE = "/hydro/sim/state"
+DAQ_OUTPUTS = "/hydro/daq/outputs"
 DIAGNOSTICS = "/diagnostics"
 
 ROD = "rod"
@@ -126,6 +134,7 @@ TOPIC_TYPES = {
     ESTIMATE_PRESSURE_A: "sensor_msgs/msg/FluidPressure",
     ESTIMATE_PRESSURE_B: "sensor_msgs/msg/FluidPressure",
     SIM_STATE: "sensor_msgs/msg/JointState",
+    DAQ_OUTPUTS: "sensor_msgs/msg/JointState",
     DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
 }
 
@@ -208,7 +217,7 @@ class Messages:
 
     def rod_position(self, ns: int, x_mm: float) -> JointState:
         """Measured rod position [mm] -> JointState ``rod`` position [m]."""
-        return self._joint_state("rod", ns, (ROD,), position=[x_mm * M_PER_MM])
+        return self._joint_state("rod", ns, (ROD,), position=[mm_to_m(float(x_mm))])
 
     def pressure(self, ns: int, p_mpa: float, *, key: str = "") -> FluidPressure:
         """Gauge pressure [MPa] -> FluidPressure, absolute [Pa] (variance in Pa^2).
@@ -222,14 +231,14 @@ class Messages:
             msg.variance = float(self._pressure_variance)
         st = msg.header.stamp
         st.sec, st.nanosec = divmod(ns, NS_PER_S)
-        msg.fluid_pressure = float(p_mpa * PA_PER_MPA + AMBIENT_PA)
+        msg.fluid_pressure = gauge_mpa_to_absolute_pa(float(p_mpa))
         return msg
 
     def pump_speeds(self, ns: int, n1: float, n2: float) -> JointState:
         """Pump speeds [rev/s] -> JointState ``pump_1``, ``pump_2`` velocity [rad/s]."""
         return self._joint_state("pumps", ns, PUMP_JOINTS,
-                                 velocity=[float(n1) * RAD_S_PER_REV_S,
-                                           float(n2) * RAD_S_PER_REV_S])
+                                 velocity=[rev_s_to_rad_s(float(n1)),
+                                           rev_s_to_rad_s(float(n2))])
 
     def spool(self, ns: int, volts: float) -> JointState:
         """Spool command or position [V] -> JointState ``servo_valve`` position [V]."""
@@ -239,12 +248,12 @@ class Messages:
         """Reference: x_ref [mm] -> ``rod`` position [m]; open loop [V] -> ``drive`` [V]."""
         if unit == "V":
             return self._joint_state("drive", ns, (DRIVE,), position=[float(value)])
-        return self._joint_state("reference", ns, (ROD,), position=[float(value) * M_PER_MM])
+        return self._joint_state("reference", ns, (ROD,), position=[mm_to_m(float(value))])
 
     def estimate(self, ns: int, x_mm: float, v_mm_s: float, p_load_mpa: float) -> JointState:
         """Estimate -> ``rod`` position [m], velocity [m/s], load force A_B p_L [N]."""
-        return self._joint_state("estimate", ns, (ROD,), position=[float(x_mm) * M_PER_MM],
-                                 velocity=[float(v_mm_s) * M_PER_MM],
+        return self._joint_state("estimate", ns, (ROD,), position=[mm_to_m(float(x_mm))],
+                                 velocity=[mm_to_m(float(v_mm_s))],
                                  effort=[float(p_load_mpa) * self.area_b])
 
     def sim_state(self, ns: int, mode: str, state: Sequence[float]) -> JointState:
@@ -270,18 +279,23 @@ class Messages:
             velocity=[v * M_PER_MM, nan, nan, nan, a1],
             effort=[force, pa * PA_PER_MPA, pb * PA_PER_MPA, ps * PA_PER_MPA, nan])
 
+    def daq_outputs(self, ns: int, names: Sequence[str], volts: Sequence[float]) -> JointState:
+        """What the DAQ bridge wrote to the card: one joint per output signal, position =
+        the volts [V] (the enable lines as a joint ``enable``, 1.0 = enabled)."""
+        return self._joint_state("daq_outputs", ns, names, position=[float(v) for v in volts])
+
     # ---------------------------------------------------------------- readers
     @staticmethod
     def read_rod_position(msg: JointState) -> float:
         """[mm] (NaN if the message does not carry the rod's position)."""
         if len(msg.position) < 1:
             return math.nan
-        return msg.position[0] / M_PER_MM
+        return m_to_mm(msg.position[0])
 
     @staticmethod
     def read_pressure(msg: FluidPressure) -> float:
         """Gauge [MPa] from an absolute FluidPressure."""
-        return (msg.fluid_pressure - AMBIENT_PA) / PA_PER_MPA
+        return absolute_pa_to_gauge_mpa(msg.fluid_pressure)
 
     @staticmethod
     def read_pump_speeds(msg: JointState) -> tuple[float, float]:
@@ -289,7 +303,7 @@ class Messages:
         v = msg.velocity
         if len(v) < 2:
             return math.nan, math.nan
-        return v[0] / RAD_S_PER_REV_S, v[1] / RAD_S_PER_REV_S
+        return rad_s_to_rev_s(v[0]), rad_s_to_rev_s(v[1])
 
     @staticmethod
     def read_spool(msg: JointState) -> float:
@@ -303,13 +317,13 @@ class Messages:
             return math.nan, "mm"
         if msg.name[0] == DRIVE:
             return msg.position[0], "V"
-        return msg.position[0] / M_PER_MM, "mm"
+        return m_to_mm(msg.position[0]), "mm"
 
     def read_estimate(self, msg: JointState) -> tuple[float, float, float]:
         """(x [mm], v [mm/s], p_load [MPa]); NaN where missing."""
         if len(msg.position) < 1 or len(msg.velocity) < 1 or len(msg.effort) < 1:
             return math.nan, math.nan, math.nan
-        return (msg.position[0] / M_PER_MM, msg.velocity[0] / M_PER_MM,
+        return (m_to_mm(msg.position[0]), m_to_mm(msg.velocity[0]),
                 msg.effort[0] / self.area_b)
 
 

@@ -12,7 +12,7 @@ import math
 
 __all__ = ["M_PER_MM", "PA_PER_MPA", "RAD_S_PER_REV_S", "AMBIENT_PA", "NS_PER_S",
            "mm_to_m", "m_to_mm", "mpa_to_pa", "pa_to_mpa", "rev_s_to_rad_s", "rad_s_to_rev_s",
-           "gauge_mpa_to_absolute_pa", "absolute_pa_to_gauge_mpa"]
+           "gauge_mpa_to_absolute_pa", "absolute_pa_to_gauge_mpa", "Wire"]
 
 M_PER_MM = 1e-3
 PA_PER_MPA = 1e6
@@ -59,3 +59,34 @@ def gauge_mpa_to_absolute_pa(p):  # type: ignore[no-untyped-def]
 def absolute_pa_to_gauge_mpa(p):  # type: ignore[no-untyped-def]
     """Absolute [Pa] (sensor_msgs/FluidPressure) -> gauge [MPa] (models)."""
     return (p - AMBIENT_PA) / PA_PER_MPA
+
+
+class Wire:
+    """What a value becomes after a trip through a topic: to SI and back, bit for bit.
+
+    The node graph converts at every message boundary (e.g. mm -> m -> mm, which is not
+    the identity in floating point); the offline simulator passes its values through
+    these at the same points, so a lockstep graph and ``hydro simulate`` give the same
+    numbers. :class:`hydro_msgs_py.interface.Messages` converts with the functions of
+    this module, which makes both sides the same arithmetic.
+    """
+
+    @staticmethod
+    def length_mm(x: float) -> float:
+        """A position [mm] or velocity [mm/s] through a JointState in m or m/s."""
+        return m_to_mm(mm_to_m(x))
+
+    @staticmethod
+    def pressure_mpa(p: float) -> float:
+        """A gauge pressure [MPa] through a FluidPressure (absolute Pa)."""
+        return absolute_pa_to_gauge_mpa(gauge_mpa_to_absolute_pa(p))
+
+    @staticmethod
+    def speed_rev_s(n: float) -> float:
+        """A pump speed [rev/s] through a JointState velocity in rad/s."""
+        return rad_s_to_rev_s(rev_s_to_rad_s(n))
+
+    @staticmethod
+    def load_pressure_mpa(p_load: float, area_b_mm2: float) -> float:
+        """A load pressure [MPa] through the estimate's load force A_B p_L [N]."""
+        return (p_load * area_b_mm2) / area_b_mm2

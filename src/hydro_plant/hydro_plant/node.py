@@ -86,6 +86,8 @@ class PlantNode(Node):
         self.msgs = hi.Messages(area_a_mm2=rig.cylinder.area_a_mm2,
                                 area_b_mm2=rig.cylinder.area_b_mm2,
                                 pressure_variance_mpa2=rig.sensors.pressure_a_noise_variance_MPa2)
+        self._z = np.zeros(6)
+        self._measured_k = -1
         self.expected_subscribers = p["expected_subscribers"]
         self.start_timeout = p["start_timeout"]
         self.stats_file = p["stats_file"]
@@ -110,9 +112,16 @@ class PlantNode(Node):
                                f"{self.plant.substeps} RK4 sub-steps per sample")
 
     def send(self, k: int, ns: int) -> None:
-        """Publish the transducer readings (and the truth) of the current state."""
+        """Publish the transducer readings (and the truth) of sample k.
+
+        A resend of the same sample publishes the same readings: the noise generator
+        advances once per sample, so a run does not depend on how often it resent.
+        """
         state = self.plant.state
-        self.out.publish(ns, self.sensors.measure(state), state)
+        if k != self._measured_k:
+            self._z[:] = self.sensors.measure(state)
+            self._measured_k = k
+        self.out.publish(ns, self._z, state)
 
     def tick(self) -> None:
         """10 ms: start once the graph is connected; lockstep: resend on silence."""
