@@ -38,7 +38,7 @@ def test_pump_at_rest_commands_exactly_the_offsets() -> None:
 def test_pump_saturation_keeps_the_speed_ratio_and_is_counted() -> None:
     law = make_law(P, "pump", LawConfig(bandwidth_hz=10.0))
     n1, n2 = law.command(100.0, -100.0, 0.0, G * 4.0 - 8.0)  # 200 mm error: 96 rev/s wanted
-    limit = P.pump_circuit.max_speed_rpm / 60
+    limit = min(P.pump_circuit.max_speed_rpm, 10 * P.pump_circuit.drive_command_rpm_per_V) / 60
     assert max(abs(n1), abs(n2)) == pytest.approx(limit)
     assert n1 - law.n1o == pytest.approx((G - 1) * (n2 - law.n2o))
     assert law.status.saturated == 1

@@ -27,6 +27,7 @@ import pytest
 
 from hydro_experiments.bag import bag_info, check_stamps, read_arrays
 from hydro_experiments.cli import main as hydro
+from hydro_msgs_py import interface as hi
 
 pytestmark = pytest.mark.graph
 
@@ -178,9 +179,10 @@ def test_the_bag_keeps_the_offered_qos(tmp_path: Path, spawn: Any) -> None:
     rec.send_signal(signal.SIGINT)
     assert rec.wait(timeout=10) == 0
     # Discovery carries reliability and durability; history and depth stay "unknown".
+    offered = (hi.DATA_QOS.reliability.name, hi.DATA_QOS.durability.name)
     for topic in bag_info(bag).topics:
-        assert [(q.reliability.name, q.durability.name) for q in topic.qos] == [
-            ("RELIABLE", "VOLATILE")], topic.name
+        assert [(q.reliability.name, q.durability.name) for q in topic.qos] == [offered], \
+            topic.name
 
 
 def test_discovers_other_hydro_topics_only(tmp_path: Path, spawn: Any) -> None:

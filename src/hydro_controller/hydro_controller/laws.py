@@ -12,8 +12,9 @@ Valve drive (4.4): ``u_k = -K_ext e`` when ``u_{k-1} >= 0``, ``-K_ret e`` otherw
 of Figure 5-13) adds hysteresis to that switch (the gain set changes only when the
 previous command leaves ``+-dead_band``) and holds commands inside it at 0 V.
 
-Actuator limits saturate (pump speeds at their maximum, keeping n1 = (gamma-1) n2 so
-the pressure loop is not upset; the spool command at +-10 V) and are counted.
+Actuator limits saturate (pump speeds at the smaller of the pumps' maximum and the
+servo drives' +-10 V command span, keeping n1 = (gamma-1) n2 so the pressure loop is not
+upset; the spool command at +-10 V) and are counted.
 
 Open loop: the reference is a drive voltage — the servo drive's speed command for
 pump 2 (pump 1 follows by (3.4), the offsets still pressurise), or the spool command.
@@ -45,6 +46,7 @@ __all__ = ["PumpLaw", "ValveLaw", "LawConfig", "LawStatus", "make_law"]
 
 Array = NDArray[np.float64]
 LAWS = ("state_feedback", "proportional", "open_loop")
+DRIVE_SPAN_V = 10.0  # servo drive analog speed command range +-10 V
 DESIGNS = ("continuous", "sampled")
 
 
@@ -162,7 +164,9 @@ class PumpLaw:
         self.gamma = params.cylinder.gamma
         self.p_static = params.static_load_pressure_MPa if config.static_load_compensation else 0.0
         self.n1o, self.n2o = pump_offset_speeds(params, config.p_sum, p_static=self.p_static)
-        self.max_speed = params.pump_circuit.max_speed_rpm / 60.0
+        # the pumps' limit, or the servo drives' command span (+-10 V) when that is smaller
+        pc = params.pump_circuit
+        self.max_speed = min(pc.max_speed_rpm, pc.drive_command_rpm_per_V * DRIVE_SPAN_V) / 60.0
         self.volt_to_speed = params.pump_circuit.drive_command_rpm_per_V / 60.0
         lo1, hi1 = sorted(((-self.max_speed - self.n1o) / (self.gamma - 1),
                            (self.max_speed - self.n1o) / (self.gamma - 1)))

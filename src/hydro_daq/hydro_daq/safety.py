@@ -315,6 +315,12 @@ class Supervisor:
         if config is not None:
             self.configure(config)
 
+    @property
+    def measurement_faults(self) -> tuple[Reason, ...]:
+        """Reasons of the checks the measurements of the last step failed (empty: healthy;
+        :meth:`arm` is refused unless empty and at least one step was seen)."""
+        return self._active_faults
+
     def _clear_runtime(self) -> None:
         self._held: dict[str, float] | None = None
         self._prev: dict[str, float] = {}

@@ -91,12 +91,19 @@ class LaunchResult:
 
 def graph_nodes(config: RunConfig, *, clock: str = "lockstep", source: str = "sim",
                 record: Path | None = None, rig_file: Path, stats_file: Path,
-                executor: str = "events") -> list[NodeSpec]:
-    """The processes of a run and their parameters."""
+                executor: str = "events", daq: dict[str, Any] | None = None) -> list[NodeSpec]:
+    """The processes of a run and their parameters (``daq``: more parameters of the DAQ
+    bridge, e.g. ``channel_map_file``, ``calibration_file``)."""
     if clock not in CLOCKS:
         raise LaunchError(f"clock = {clock!r} is not allowed (allowed: {', '.join(CLOCKS)})")
     if source not in SOURCES:
         raise LaunchError(f"source = {source!r} is not allowed (allowed: {', '.join(SOURCES)})")
+    if daq and source == "sim":
+        raise LaunchError(f"DAQ bridge parameters {sorted(daq)!r} need source = 'daq-sim' or "
+                          f"'daq' (source = 'sim' runs the plant node)")
+    if source == "daq" and clock != "realtime":
+        raise LaunchError(f"clock = {clock!r} is not allowed with source = 'daq' (allowed: "
+                          f"realtime; the card's sample clock paces the rig)")
     sim_time = clock == "lockstep" and source == "sim"
     common = {"mode": config.mode, "clock": clock, "params_file": str(rig_file),
               "executor": executor}
@@ -112,8 +119,10 @@ def graph_nodes(config: RunConfig, *, clock: str = "lockstep", source: str = "si
     if source == "sim":
         source_node = NodeSpec("plant", "hydro_plant.node", plant_params, role="source")
     else:
-        daq = {**plant_params, "backend": "sim" if source == "daq-sim" else "nidaqmx"}
-        source_node = NodeSpec("daq", "hydro_daq.node", daq, role="source")
+        # daq-sim arms itself (an unattended simulation); the rig waits for the operator
+        daq_params = {**plant_params, "backend": "sim" if source == "daq-sim" else "nidaqmx",
+                      "autostart": source == "daq-sim", **(daq or {})}
+        source_node = NodeSpec("daq", "hydro_daq.node", daq_params, role="source")
     nodes = [
         source_node,
         NodeSpec("estimator", "hydro_estimator.node", {
@@ -212,11 +221,46 @@ class Graph:
         self.kill_all()
 
 
+def _prepare_rig(node: str, *, arm: bool, timeout: float = 30.0) -> str:
+    """``--source daq``: configure the bridge (and arm it with ``arm``); an error message
+    or ``""``."""
+    from hydro_experiments.daq_client import DaqClient
+
+    try:
+        with DaqClient(f"/{node}", timeout=timeout) as client:
+            ok, why = client.change("configure")
+            if not ok:
+                return f"daq configure failed: {why or 'see the daq log'}"
+            print("launch: the rig is configured and DISARMED (outputs safe, enables off); arm "
+                  "it with `hydro daq arm` (`hydro daq status`, `hydro daq disarm`; Ctrl-C "
+                  "stops the graph)", file=sys.stderr, flush=True)
+            if not arm:
+                return ""
+            end = time.monotonic() + timeout  # the controller needs a moment to keep up
+            while True:
+                ok, why = client.change("activate")
+                if ok:
+                    print("launch: armed (--arm)", file=sys.stderr, flush=True)
+                    return ""
+                if time.monotonic() > end:
+                    return f"daq arm refused: {why or 'see the daq log'}"
+                time.sleep(0.5)
+    except HydroError as err:
+        return f"daq: {err}"
+
+
 def launch(config: RunConfig, *, clock: str = "lockstep", source: str = "sim",
            record: str | Path | None = None, workdir: str | Path | None = None,
            timeout: float | None = None, executor: str = "events",
-           echo: bool = False) -> LaunchResult:
+           echo: bool = False, arm: bool = False,
+           daq: dict[str, Any] | None = None) -> LaunchResult:
     """Run ``config`` on the node graph and return what happened.
+
+    With ``source="daq"`` (the rig) the DAQ bridge is configured through its lifecycle
+    service once the graph is up (outputs safe, disarmed) and the launch waits for the
+    operator's ``hydro daq arm`` (``duration`` counts from the arming; no time limit
+    unless ``timeout`` is given); ``arm`` arms it right after configuring. ``daq``: more
+    parameters of the DAQ bridge (``channel_map_file``, ``calibration_file``, limits).
 
     Parameters
     ----------
@@ -238,10 +282,12 @@ def launch(config: RunConfig, *, clock: str = "lockstep", source: str = "sim",
     save_params(config.params, rig_file)
     stats_file = work / "plant_stats.json"
     nodes = graph_nodes(config, clock=clock, source=source, record=record_path,
-                        rig_file=rig_file, stats_file=stats_file, executor=executor)
+                        rig_file=rig_file, stats_file=stats_file, executor=executor, daq=daq)
     params_file = write_params(nodes, work / "params.yaml")
     if timeout is None:
         timeout = 60.0 + config.duration * (5.0 if clock == "lockstep" else 1.5)
+        if source == "daq":
+            timeout = float("inf")  # the operator arms when the rig is ready
     source_name = nodes[0].name
     others = [n.name for n in nodes if n.role == "node"]
     recorders = [n.name for n in nodes if n.role == "recorder"]
@@ -253,7 +299,9 @@ def launch(config: RunConfig, *, clock: str = "lockstep", source: str = "sim",
             if echo:
                 print(f"launch: {', '.join(f'{k} (pid {v})' for k, v in graph.pids().items())}",
                       file=sys.stderr)
-            while True:
+            if source == "daq":
+                message = _prepare_rig(source_name, arm=arm)
+            while not message:
                 codes = graph.poll()
                 if codes[source_name] is not None:
                     break

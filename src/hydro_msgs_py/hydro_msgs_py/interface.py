@@ -71,7 +71,7 @@ __all__ = [
     "CLOCK", "ROD_POSITION", "PRESSURE_A", "PRESSURE_B", "PRESSURE_SUPPLY", "PUMP_SPEED",
     "SPOOL_POSITION", "PUMP_COMMAND", "SPOOL_COMMAND", "REFERENCE", "ESTIMATE",
     "ESTIMATE_PRESSURE_A", "ESTIMATE_PRESSURE_B", "SIM_STATE", "DAQ_OUTPUTS", "DIAGNOSTICS",
-    "DATA_QOS", "LATEST_QOS", "CLOCK_QOS", "DIAGNOSTICS_QOS", "input_qos", "FRAME_ID", "SAMPLE_PERIOD_NS",
+    "DATA_QOS", "INPUT_QOS", "LATEST_QOS", "CLOCK_QOS", "DIAGNOSTICS_QOS", "input_qos", "FRAME_ID", "SAMPLE_PERIOD_NS",
     "TOPIC_TYPES", "topics_for_mode", "measurement_topics", "command_topic",
     "stamp_ns", "to_stamp", "Messages", "diagnostics", "OK", "WARN", "ERROR",
 ]
@@ -102,11 +102,17 @@ STATE_JOINTS_VALVE = ("rod", "chamber_a", "chamber_b", "supply", "servo_valve")
 FRAME_ID = "cylinder"
 SAMPLE_PERIOD_NS = 1_000_000  # 1 kHz, the thesis' RTWT rate
 
-# Control data: reliable (lockstep must not lose a sample), volatile, a history deep
-# enough for a recorder to fall behind by 1 s without losing data.
+# Control data: reliable (lockstep must not lose a sample), a history deep enough for a
+# recorder to fall behind by 1 s without losing data, and kept for late joiners
+# (transient local): a recorder whose subscription is matched a moment after the run
+# started still receives the first samples.
 DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                       reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# A control node's lockstep inputs: every sample, but no history of a run it joins late.
+INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
 # Realtime control inputs: the newest sample wins; a node that falls behind skips
 # samples instead of working through a growing queue (latency must stay bounded).
 LATEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -142,7 +148,7 @@ TOPIC_TYPES = {
 def input_qos(clock: str) -> QoSProfile:
     """QoS of a control node's input subscriptions: every sample in lockstep, the
     newest one in realtime."""
-    return DATA_QOS if clock == "lockstep" else LATEST_QOS
+    return INPUT_QOS if clock == "lockstep" else LATEST_QOS
 
 
 def measurement_topics(mode: str) -> tuple[str, ...]:

@@ -200,8 +200,13 @@ class SampleLoop:
         self.latencies[self.n_latency % self.latencies.size] = now - ns
         self.n_latency += 1
 
-    def run_realtime(self, *, delay_s: float = 0.2) -> None:
-        """The 1 kHz loop (call in a thread, after :meth:`start` conditions are met)."""
+    def run_realtime(self, *, delay_s: float = 0.2, paced: bool = False) -> None:
+        """The 1 kHz loop (call in a thread, after :meth:`start` conditions are met).
+
+        ``paced``: ``send`` itself blocks until its sample is taken (a hardware-timed
+        read, the DAQ bridge on a card), so the loop never sleeps; stamps stay
+        ``t0 + k * 1 ms`` on the sample clock's grid.
+        """
         set_timer_slack_ns(10_000)
         self.t0 = (time.time_ns() // PERIOD_NS + int(delay_s * 1000)) * PERIOD_NS
         self.state = "running"
@@ -210,7 +215,7 @@ class SampleLoop:
         while not self.stop_event.is_set():
             deadline = self.t0 + k * PERIOD_NS
             remaining = (deadline - time.time_ns()) * 1e-9
-            if remaining > 0:
+            if remaining > 0 and not paced:
                 time.sleep(remaining)
             if k > 0:
                 with self._lock:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from hydro_experiments.commands.simulate import add_signal_options, config_from_args
 from hydro_experiments.launch import CLOCKS, SOURCES, launch
@@ -22,14 +23,28 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workdir", metavar="DIR", help="keep params and logs here")
     p.add_argument("--executor", choices=("events", "single"), default="events",
                    help="rclpy executor of the nodes (default events)")
+    p.add_argument("--channel-map", metavar="FILE",
+                   help="--source daq/daq-sim: channel map YAML (default: the shipped "
+                        "Appendix D map of the mode)")
+    p.add_argument("--calibration", metavar="FILE",
+                   help="--source daq/daq-sim: calibration YAML (default: the shipped one)")
+    p.add_argument("--arm", action="store_true",
+                   help="--source daq: arm the rig right after configuring it (default: wait "
+                        "for `hydro daq arm`)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)
+    daq = {}
+    if args.channel_map:
+        daq["channel_map_file"] = str(Path(args.channel_map).resolve())
+    if args.calibration:
+        daq["calibration_file"] = str(Path(args.calibration).resolve())
     result = launch(config, clock=args.clock, source=args.source, record=args.record,
-                    workdir=args.workdir, executor=args.executor, echo=not args.json)
+                    workdir=args.workdir, executor=args.executor, echo=not args.json,
+                    arm=args.arm, daq=daq)
     summary = {"ok": result.ok, "exit_codes": result.exit_codes,
                "wall_time_s": round(result.wall_time_s, 3), "workdir": str(result.workdir),
                "record": str(result.record) if result.record else None,
