@@ -156,3 +156,20 @@ def test_kf_model_holds_the_loaded_steady_state() -> None:
 def test_invalid_tuning_is_refused(kwargs, match) -> None:
     with pytest.raises(ParameterError, match=match):
         EstimatorConfig(**kwargs)
+
+
+def test_compiled_unscented_transform_equals_filterpys() -> None:
+    from filterpy.kalman import unscented_transform as filterpy_ut
+
+    from hydro_estimator.ukf import inverse, unscented_transform
+
+    rng = np.random.default_rng(5)
+    pts = JulierSigmaPoints(4, kappa=0.0)
+    sigmas = rng.standard_normal((9, 4)) * [1.0, 10.0, 0.1, 0.1]
+    noise = np.diag([1e-3, 1e-2, 1e-6, 1e-6])
+    x1, P1 = unscented_transform(sigmas, pts.Wm, pts.Wc, noise)
+    x2, P2 = filterpy_ut(sigmas, pts.Wm, pts.Wc, noise)
+    assert_allclose(x1, x2, rtol=1e-12)
+    assert_allclose(P1, P2, rtol=1e-10, atol=1e-15)
+    S = P1[:3, :3]
+    assert_allclose(inverse(S), np.linalg.inv(S), rtol=1e-9)

@@ -2,9 +2,13 @@
 
 Publishes the reference (position [m], or the drive voltage [V] for open-loop tests)
 of :class:`~hydro_controller.references.Reference`: square-wave steps, sine, chirp,
-the decaying open-loop sweep. ``lockstep``: one sample for every tick of ``/clock``,
-stamped with it; ``realtime``: a 1 kHz timer on the wall clock. Position amplitude and
-offset are in metres (SI), voltages in volts.
+the decaying open-loop sweep, one message per 1 ms sample stamped with that sample's
+time. ``lockstep``: the signal is a known function of sample time, so on every tick of
+``/clock`` (every 10 ms of sim time) the samples up to ``REFERENCE_LEAD_NS`` (200 ms)
+ahead go out — the reference is ready before the controller needs it, off the loop's
+critical path; a repeated tick (the plant resending a sample) sends the samples from
+that tick on again. ``realtime``: a 1 kHz timer on the wall clock (the controller holds
+the newest). Position amplitude and offset are in metres (SI), voltages in volts.
 """
 
 from __future__ import annotations
@@ -58,8 +62,8 @@ class ReferenceNode(Node):
         self.executor_kind = p["executor"]
         self.reference = reference_from(p)
         self.msgs = hi.Messages()
-        self.last_ns = -1
-        self.last_msg: JointState | None = None
+        self.last_ns = -hi.SAMPLE_PERIOD_NS  # stamp of the newest sample sent
+        self.clock_ns = -1  # newest /clock tick
         self.start_ns: int | None = None
         self.pub = self.create_publisher(JointState, hi.REFERENCE, hi.DATA_QOS)
         if p["clock"] == "lockstep":
@@ -69,18 +73,18 @@ class ReferenceNode(Node):
         self.get_logger().info(f"reference {self.reference}")
 
     def publish_at(self, ns: int, t: float) -> None:
-        self.last_msg = self.msgs.reference(ns, self.reference.sample(t), self.reference.unit)
-        self.pub.publish(self.last_msg)
+        self.pub.publish(self.msgs.reference(ns, self.reference.sample(t), self.reference.unit))
 
     def on_clock(self, msg: Clock) -> None:
         ns = hi.stamp_ns(msg.clock)
-        if ns <= self.last_ns:
-            if ns == self.last_ns:
-                self.pub.publish(self.last_msg)  # a resent sample: pass the resend on
-            return
-        self.last_ns = ns
-        k = ns // hi.SAMPLE_PERIOD_NS
-        self.publish_at(ns, k * (hi.SAMPLE_PERIOD_NS / NS_PER_S))  # t_k = k dt, as offline
+        period = hi.SAMPLE_PERIOD_NS
+        first = ns if ns <= self.clock_ns else self.last_ns + period  # repeated tick: again
+        self.clock_ns = ns
+        last = ns + hi.REFERENCE_LEAD_NS
+        for stamp in range(max(first, 0), last + 1, period):
+            k = stamp // period
+            self.publish_at(stamp, k * (period / NS_PER_S))  # t_k = k dt, as offline
+        self.last_ns = max(self.last_ns, last)
 
     def on_timer(self) -> None:
         now = self.get_clock().now().nanoseconds

@@ -16,6 +16,8 @@ left the sample is predict-only. ``P`` is kept symmetric positive definite.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from filterpy.kalman import KalmanFilter
 from numpy.typing import NDArray
@@ -132,6 +134,12 @@ class PumpKalmanFilter:
         return Estimate(x=x[0], v=x[1], p_a=x[2], p_b=x[3], p_load=self.gamma * x[2] - x[3])
 
     def _check(self) -> None:
+        """Repair P when its diagonal is not finite and positive, or (every 100 steps)
+        when it is not positive definite (a Cholesky factorisation each sample would
+        cost a third of the filter)."""
+        d = self.kf.P.diagonal()
+        if d.min() > 0.0 and math.isfinite(d.sum()) and self.health.steps % 100:
+            return
         P, what = repair_covariance(self.kf.P, self.P0)
         if what:
             self.kf.P = P

@@ -11,13 +11,16 @@ kappa = 0: the 2n points ``x +- sqrt(n P)`` with equal weights 1/(2n) of (4.91)-
 the two give the same first two moments.
 
 All sigma points go through the model in **one** call of the compiled, batched RK4
-(:meth:`ValveUnscentedKalmanFilter.compute_process_sigmas`); the sigma points are
-filterpy's Julier points computed without its per-row Python loop
-(:class:`BatchJulierSigmaPoints`, same points and weights), and the cross covariance
-is one matrix product (:meth:`ValveUnscentedKalmanFilter.cross_variance`, same sum);
-the unscented transform, predict and update are filterpy's. :class:`PerSigmaPointUKF`
-is stock filterpy (one model call per sigma point, its own loops), kept as the
-benchmark's baseline and to test that both give the same estimates.
+(:meth:`ValveUnscentedKalmanFilter.compute_process_sigmas`). filterpy's ``predict`` and
+``update`` run as they are, with their hooks filled by compiled kernels of the same
+formulas: the Julier sigma points without filterpy's per-row Python loop
+(:class:`BatchJulierSigmaPoints`, same points and weights), the unscented transform
+(4.101)-(4.105) (:func:`unscented_transform`, for filterpy's ``UT``), the 3x3 inverse of
+(4.107) (filterpy's ``inv``) and the cross covariance (4.106)
+(:meth:`ValveUnscentedKalmanFilter.cross_variance`). Tests check each against filterpy's
+own. :class:`PerSigmaPointUKF` is stock filterpy (one model call per sigma point, its
+own loops and NumPy/SciPy linear algebra), kept as the benchmark's baseline and to test
+that both give the same estimates.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from typing import Any
 
 import numpy as np
 from filterpy.kalman import JulierSigmaPoints, UnscentedKalmanFilter
+from numba import njit
 from numpy.typing import NDArray
 
 from hydro_estimator.common import (
@@ -40,16 +44,72 @@ from hydro_plant.model import N_STATES, make_workspace, model_coefficients, rig_
 from hydro_plant.params import RigParams
 
 __all__ = ["ValveUnscentedKalmanFilter", "PerSigmaPointUKF", "BatchJulierSigmaPoints",
-           "upper_cholesky"]
+           "upper_cholesky", "unscented_transform", "inverse"]
 
 Array = NDArray[np.float64]
 DIM_X = 4
 MEASURED = np.array([0, 2, 3])
 
 
+@njit(cache=True)
 def upper_cholesky(P: Array) -> Array:
-    """Upper-triangular U with U^T U = P (filterpy's convention for ``sqrt_method``)."""
-    return np.linalg.cholesky(P).T
+    """Upper-triangular U with U^T U = P (filterpy's convention for ``sqrt_method``).
+
+    Raises ``numpy.linalg.LinAlgError`` when P is not positive definite.
+    """
+    return np.ascontiguousarray(np.linalg.cholesky(P).T)
+
+
+@njit(cache=True)
+def _julier_rows(x: Array, U: Array, out: Array) -> None:
+    n = x.shape[0]
+    for j in range(n):
+        out[0, j] = x[j]
+    for k in range(n):
+        for j in range(n):
+            out[k + 1, j] = x[j] + U[k, j]
+            out[n + k + 1, j] = x[j] - U[k, j]
+
+
+@njit(cache=True)
+def _unscented_transform(sigmas: Array, Wm: Array, Wc: Array, noise: Array,
+                         x: Array, P: Array) -> None:
+    rows, n = sigmas.shape
+    for j in range(n):
+        acc = 0.0
+        for i in range(rows):
+            acc += Wm[i] * sigmas[i, j]
+        x[j] = acc
+    for a in range(n):
+        for b in range(a, n):
+            acc = 0.0
+            for i in range(rows):
+                acc += Wc[i] * (sigmas[i, a] - x[a]) * (sigmas[i, b] - x[b])
+            P[a, b] = acc + noise[a, b]
+            P[b, a] = acc + noise[b, a]
+
+
+def unscented_transform(sigmas: Array, Wm: Array, Wc: Array, noise_cov: Array | None = None,
+                        mean_fn: Any = None, residual_fn: Any = None) -> tuple[Array, Array]:
+    """filterpy's ``unscented_transform`` (additive noise, plain residuals), compiled.
+
+    ``x = sum_i Wm_i s_i``, ``P = sum_i Wc_i (s_i - x)(s_i - x)^T + noise`` — (4.101)-
+    (4.102), (4.104)-(4.105). Same signature as filterpy's, for its ``UT`` hook; custom
+    mean or residual functions are not supported (this filter has none).
+    """
+    if mean_fn is not None or (residual_fn is not None and residual_fn is not np.subtract):
+        raise TypeError("custom mean_fn/residual_fn: use filterpy's unscented_transform")
+    n = sigmas.shape[1]
+    x, P = np.empty(n), np.empty((n, n))
+    noise = np.zeros((n, n)) if noise_cov is None else np.asarray(noise_cov, dtype=float)
+    _unscented_transform(np.ascontiguousarray(sigmas), Wm, Wc, noise, x, P)
+    return x, P
+
+
+@njit(cache=True)
+def inverse(S: Array) -> Array:
+    """The inverse of S (filterpy's ``inv`` hook; the 3x3 innovation covariance)."""
+    return np.linalg.inv(S)
 
 
 class BatchJulierSigmaPoints(JulierSigmaPoints):
@@ -62,16 +122,13 @@ class BatchJulierSigmaPoints(JulierSigmaPoints):
 
     def __init__(self, n: int, kappa: float = 0.0) -> None:
         super().__init__(n, kappa=kappa, sqrt_method=upper_cholesky)
-        self._sigmas = np.zeros((2 * n + 1, n))
 
     def sigma_points(self, x: Array, P: Array) -> Array:
         n = self.n
-        U = self.sqrt((n + self.kappa) * P)
-        sigmas = self._sigmas
-        sigmas[:] = x
-        sigmas[1:n + 1] += U
-        sigmas[n + 1:] -= U
-        return sigmas.copy()
+        U = self.sqrt((n + self.kappa) * np.asarray(P, dtype=float))
+        sigmas = np.empty((2 * n + 1, n))
+        _julier_rows(np.asarray(x, dtype=float), U, sigmas)
+        return sigmas
 
 
 def _hx(x: Array) -> Array:
@@ -103,6 +160,7 @@ class _ValveFilterBase(UnscentedKalmanFilter):
         self._U = np.zeros(2)
         self._one = np.zeros((1, N_STATES))
         self._one_work = make_workspace(1)
+        self.UT: Any = None  # filterpy's own unscented_transform
 
     def _fx_one(self, x: Array, dt: float, u: float = 0.0) -> Array:
         """f[] for one sigma point: RK4 of the valve model over ``dt`` (Appendix C ffunc)."""
@@ -195,6 +253,8 @@ class ValveUnscentedKalmanFilter(_ValveFilterBase):
 
     def __init__(self, params: RigParams, config: EstimatorConfig | None = None) -> None:
         super().__init__(params, config, points=BatchJulierSigmaPoints(DIM_X, kappa=0.0))
+        self.UT = unscented_transform
+        self.inv = inverse
         n = self._num_sigmas
         self._rows = np.zeros((n, N_STATES))
         self._work = make_workspace(n)

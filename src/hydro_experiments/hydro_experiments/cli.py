@@ -15,7 +15,7 @@ from collections.abc import Sequence
 
 from hydro_plant.errors import HydroError
 
-COMMANDS = ("bag", "daq", "design", "launch", "params", "simulate", "topic")
+COMMANDS = ("bag", "bench", "daq", "design", "launch", "params", "simulate", "topic")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -9,7 +9,7 @@ MPa gauge, rev/s, V); the conversion happens here and nowhere else.
 =====================================  ===========================  ======================================
 topic                                  type                         content (SI)
 =====================================  ===========================  ======================================
-``/clock``                             rosgraph_msgs/Clock          sim time (lockstep)
+``/clock``                             rosgraph_msgs/Clock          sim time (lockstep, every 10 ms)
 ``/hydro/rod/position``                sensor_msgs/JointState       ``rod``: position [m] (measured)
 ``/hydro/chamber_a/pressure``          sensor_msgs/FluidPressure    chamber A, absolute [Pa] (measured)
 ``/hydro/chamber_b/pressure``          sensor_msgs/FluidPressure    chamber B, absolute [Pa] (measured)
@@ -71,7 +71,7 @@ __all__ = [
     "CLOCK", "ROD_POSITION", "PRESSURE_A", "PRESSURE_B", "PRESSURE_SUPPLY", "PUMP_SPEED",
     "SPOOL_POSITION", "PUMP_COMMAND", "SPOOL_COMMAND", "REFERENCE", "ESTIMATE",
     "ESTIMATE_PRESSURE_A", "ESTIMATE_PRESSURE_B", "SIM_STATE", "DAQ_OUTPUTS", "DIAGNOSTICS",
-    "DATA_QOS", "INPUT_QOS", "LATEST_QOS", "CLOCK_QOS", "DIAGNOSTICS_QOS", "input_qos", "FRAME_ID", "SAMPLE_PERIOD_NS",
+    "CLOCK_PERIOD_NS", "REFERENCE_LEAD_NS", "DATA_QOS", "INPUT_QOS", "LATEST_QOS", "CLOCK_QOS", "DIAGNOSTICS_QOS", "input_qos", "FRAME_ID", "SAMPLE_PERIOD_NS",
     "TOPIC_TYPES", "topics_for_mode", "measurement_topics", "command_topic",
     "stamp_ns", "to_stamp", "Messages", "diagnostics", "OK", "WARN", "ERROR",
 ]
@@ -101,6 +101,8 @@ STATE_JOINTS_PUMP = ("rod", "chamber_a", "chamber_b", "pump_1", "pump_2")
 STATE_JOINTS_VALVE = ("rod", "chamber_a", "chamber_b", "supply", "servo_valve")
 FRAME_ID = "cylinder"
 SAMPLE_PERIOD_NS = 1_000_000  # 1 kHz, the thesis' RTWT rate
+CLOCK_PERIOD_NS = 10_000_000  # lockstep /clock every 10 ms of sim time
+REFERENCE_LEAD_NS = 200_000_000  # lockstep: references published this far ahead
 
 # Control data: reliable (lockstep must not lose a sample), a history deep enough for a
 # recorder to fall behind by 1 s without losing data, and kept for late joiners
@@ -109,10 +111,11 @@ SAMPLE_PERIOD_NS = 1_000_000  # 1 kHz, the thesis' RTWT rate
 DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# A control node's lockstep inputs: every sample, but no history of a run it joins late.
+# A control node's lockstep inputs: every sample, including those published before its
+# subscription was matched (discovery takes up to seconds on a busy machine).
 INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                        reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # Realtime control inputs: the newest sample wins; a node that falls behind skips
 # samples instead of working through a growing queue (latency must stay bounded).
 LATEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,

@@ -4,20 +4,25 @@ Each node lists its parameters as :class:`ParamSpec` (type from the default, uni
 range or choices, read-only); :func:`declare` declares them with descriptors (so
 ``ros2 param describe`` shows description, unit and range), validates the values given
 on the command line or in a params YAML, and refuses unknown parameters, so a bad
-value stops the node at start-up with the parameter's name and what it accepts.
-:func:`run_node` is the ``main`` of every node: init, build, spin on the chosen
-executor, clean shutdown on Ctrl-C/SIGTERM, exit status (2 for a bad parameter).
+value stops the node at start-up with the parameter's name and what it accepts. The
+rig parameter file every node takes (``params_file``) must exist and be a YAML mapping
+(the nodes that use it then check its keys). :func:`run_node` is the ``main`` of every
+node: init, build, spin on the chosen executor, clean shutdown on Ctrl-C/SIGTERM, exit
+status (2 for a bad parameter, also for a ROS ``--params-file`` rcl cannot parse).
 """
 
 from __future__ import annotations
 
 import math
+import os
+import re
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import rclpy
+import yaml
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -29,9 +34,13 @@ from rclpy.node import Node
 
 from hydro_msgs_py.errors import HydroError, ParameterError
 
-__all__ = ["ParamSpec", "COMMON", "declare", "run_node", "make_executor", "spec"]
+__all__ = ["ParamSpec", "COMMON", "declare", "run_node", "make_executor", "spec",
+           "check_params_file", "ros_params_file_problem"]
 
 IGNORED = ("use_sim_time", "start_type_description_service")
+PARAMS_FILE = "params_file"  #: the rig parameter file of COMMON
+ROS_PARAMS_FILE_FORM = ("a YAML file of the form `<node name or /**>: {ros__parameters: "
+                        "{<name>: <value>, ...}}`, as the params.yaml of `hydro launch --workdir DIR`")
 
 
 @dataclass(frozen=True)
@@ -191,6 +200,8 @@ def declare(node: Node, specs: Sequence[ParamSpec], *,
         else:
             values[s.name] = s.default
         node.declare_parameter(s.name, values[s.name], s.descriptor())
+    if values.get(PARAMS_FILE):
+        check_params_file(values[PARAMS_FILE])
 
     def _validate(params: list[Any]) -> SetParametersResult:
         changed = {}
@@ -212,6 +223,58 @@ def declare(node: Node, specs: Sequence[ParamSpec], *,
     return values
 
 
+def check_params_file(path: str) -> None:
+    """A non-empty ``params_file`` must be a readable YAML mapping.
+
+    Every node checks it, also those that do not read the rig parameters (reference,
+    recorder, player), so that a wrong path given to the whole graph stops every node
+    with the same message; the nodes that load the file then check its keys.
+
+    Raises
+    ------
+    ParameterError
+        Naming the parameter, the file, why, and what is allowed.
+    """
+    allowed = ("allowed: a rig parameter file, a YAML mapping as `hydro params show` "
+               "writes it; empty: the defaults")
+    try:
+        with open(path, encoding="utf-8") as f:
+            data = yaml.safe_load(f)
+    except OSError as err:
+        raise ParameterError(f"parameter '{PARAMS_FILE}' = {path!r} cannot be read: "
+                             f"{err.strerror} ({allowed})") from None
+    except yaml.YAMLError as err:
+        raise ParameterError(f"parameter '{PARAMS_FILE}' = {path!r} is not valid YAML: "
+                             f"{str(err).splitlines()[0]} ({allowed})") from None
+    except UnicodeDecodeError:
+        raise ParameterError(f"parameter '{PARAMS_FILE}' = {path!r} is not a text file "
+                             f"({allowed})") from None
+    if data is not None and not isinstance(data, dict):
+        raise ParameterError(f"parameter '{PARAMS_FILE}' = {path!r} holds a "
+                             f"{type(data).__name__}, not a mapping ({allowed})")
+
+
+_RCL_PARAMS_FILE = re.compile(r"Couldn't parse params file: '--params-file (?P<path>.*?)'\. "
+                              r"Error: (?P<why>.*?)(?:, at |\n|$)", re.S)
+
+
+def ros_params_file_problem(message: str) -> str | None:
+    """The reason, in words, why rcl refused a ``--params-file`` (from rcl's error
+    message), or ``None`` when the error is about something else."""
+    m = _RCL_PARAMS_FILE.search(message)
+    if m is None:
+        return None
+    path, why = m.group("path"), " ".join(m.group("why").split())
+    if not os.path.isfile(path):
+        what = "cannot be read (no such file)" if not os.path.exists(path) else \
+            "cannot be read (not a file)"
+    elif why.startswith("Error opening YAML file"):
+        what = "cannot be read"
+    else:
+        what = f"is not a ROS 2 parameter file: {why}"
+    return f"--params-file {path!r} {what} (allowed: {ROS_PARAMS_FILE_FORM})"
+
+
 def make_executor(kind: str) -> Any:
     """``events`` -> :class:`rclpy.experimental.EventsExecutor`, ``single`` -> stock."""
     if kind == "events":
@@ -230,7 +293,14 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, *,
     may define ``executor_kind`` (default ``events``), ``close()`` (called on every
     way out) and ``exit_code`` (returned after a normal end, default 0).
     """
-    rclpy.init(args=list(args) if args is not None else None)
+    try:
+        rclpy.init(args=list(args) if args is not None else None)
+    except RuntimeError as err:  # rclpy's RCLError: rcl refused the ROS arguments
+        problem = ros_params_file_problem(str(err))
+        if problem is None:
+            raise
+        print(f"{name}: error: {problem}", file=sys.stderr, flush=True)
+        return 2
     node = None
     try:
         node = factory()

@@ -54,12 +54,19 @@ class MeasurementPublisher:
     ``publish(ns, z, truth=None)`` takes the measured channels
     ``z = [x mm, p_a MPa, p_b MPa, p_s MPa, aux0, aux1]`` (aux: pump speeds rev/s, or the
     spool position V and 0) and, optionally, a true model state row.
+
+    With ``clock``, ``/clock`` goes out every ``clock_period_ns`` of sample time (and
+    again whenever a sample is repeated or time goes back): enough for sim-time timers
+    and tools, without a ``/clock`` callback in every node at every sample — the graph's
+    nodes take their timing from the samples' stamps, not from ``/clock``.
     """
 
     def __init__(self, node: Node, mode: str, msgs: hi.Messages, *, clock: bool,
-                 truth: bool) -> None:
+                 truth: bool, clock_period_ns: int = hi.CLOCK_PERIOD_NS) -> None:
         self.mode = mode
         self.msgs = msgs
+        self.clock_period_ns = clock_period_ns
+        self._last_clock_ns: int | None = None
         self.pub_clock = node.create_publisher(Clock, hi.CLOCK, hi.CLOCK_QOS) if clock else None
         self.pub_x = node.create_publisher(JointState, hi.ROD_POSITION, hi.DATA_QOS)
         self.pub_pa = node.create_publisher(FluidPressure, hi.PRESSURE_A, hi.DATA_QOS)
@@ -84,7 +91,10 @@ class MeasurementPublisher:
         self.pub_pa.publish(m.pressure(ns, z[1], key="chamber_a"))
         self.pub_pb.publish(m.pressure(ns, z[2], key="chamber_b"))
         if self.pub_clock is not None:
-            self.pub_clock.publish(m.clock(ns))
+            last = self._last_clock_ns
+            if last is None or ns <= last or ns - last >= self.clock_period_ns:
+                self.pub_clock.publish(m.clock(ns))
+                self._last_clock_ns = ns
         if self.mode == "pump":
             self.pub_drive.publish(m.pump_speeds(ns, z[4], z[5]))
         else:

@@ -12,6 +12,7 @@ for that reading. Everything is seeded: the same seed gives the same noise.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from hydro_plant.params import RigParams
@@ -27,6 +28,21 @@ def quantise(value: Array | float, resolution: float) -> Array | float:
     if resolution <= 0:
         return value
     return np.round(np.asarray(value) / resolution) * resolution
+
+
+@njit(cache=True)
+def _read(state: Array, noise: Array, resolution: Array, out: Array) -> None:
+    """Channels of a state row plus noise, rounded to the resolution (0: none)."""
+    out[0] = state[0]
+    out[1] = state[2]
+    out[2] = state[3]
+    out[3] = state[4]
+    out[4] = state[5]
+    out[5] = state[6]
+    for i in range(6):
+        v = out[i] + noise[i]
+        r = resolution[i]
+        out[i] = np.round(v / r) * r if r > 0.0 else v
 
 
 class SensorModel:
@@ -68,13 +84,6 @@ class SensorModel:
         if self._next >= self._noise.shape[0]:
             self._noise = self._rng.standard_normal((BLOCK, 6)) * self.std
             self._next = 0
-        out = self._out
-        out[0] = state[0]
-        out[1:4] = state[2:5]
-        out[4:6] = state[5:7]
-        out += self._noise[self._next]
+        _read(state, self._noise[self._next], self.resolution, self._out)
         self._next += 1
-        res = self.resolution
-        nz = res > 0
-        out[nz] = np.round(out[nz] / res[nz]) * res[nz]
-        return out
+        return self._out

@@ -1,0 +1,219 @@
+"""The benchmark: per-sample costs, offline real-time factor, graph throughput and latency.
+
+Every figure is measured in one run next to its baseline:
+
+* **per-sample cost** [us] of the plant step (compiled batched RK4; baseline: the same
+  right-hand side through :func:`scipy.integrate.solve_ivp` for the sample), the Kalman
+  filter step (baseline: filterpy's bare ``predict``/``update``, i.e. the wrapper's
+  overhead), the unscented Kalman filter step with every sigma point in one batched call
+  (baseline: stock filterpy, one model call per sigma point), the controller step
+  (baseline: the same law as a numpy matrix product);
+* **offline real-time factor** of the closed-loop chirp for both drives (100 s; 10 s with
+  ``quick``), and its scaling: a 10x longer run against a short one (time ratio, peak
+  memory);
+* **lockstep graph throughput** [samples/s] for both drives with the events executor
+  (baseline: rclpy's SingleThreadedExecutor);
+* **realtime loop** of both drives: latency from a sample's stamp to the arrival of
+  its command (p50, p99, max [us]), missed 1 ms deadlines (ratio, longest run of misses)
+  over 30 s (5 s with ``quick``), events executor (baseline: single-threaded).
+
+:func:`run` returns one dict with the keys of ``hydro bench --json`` (the worst of the
+two drives for the realtime figures) and ``detail`` with everything else.
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+import os
+import tempfile
+import time
+import tracemalloc
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+from scipy.integrate import solve_ivp
+
+from hydro_controller.laws import LawConfig, make_law
+from hydro_estimator import EstimatorConfig, PerSigmaPointUKF, make_estimator
+from hydro_experiments.launch import launch
+from hydro_experiments.runconfig import run_config
+from hydro_experiments.simulate import simulate
+from hydro_plant.linear import pump_offset_speeds
+from hydro_plant.model import N_STATES, rig_rhs
+from hydro_plant.params import RigParams
+from hydro_plant.plant import Plant
+
+__all__ = ["run", "KEYS"]
+
+KEYS = ("plant_step_us", "kf_step_us", "ukf_step_us", "ukf_naive_step_us", "controller_step_us",
+        "offline_rtf_pump", "offline_rtf_valve", "lockstep_steps_per_s_pump",
+        "lockstep_steps_per_s_valve", "realtime_latency_p50_us", "realtime_latency_p99_us",
+        "realtime_missed_ratio")
+
+
+def _per_call_us(fn: Callable[[], Any], *, seconds: float, warmup: int = 50) -> float:
+    """Median over 5 batches of the time per call [us]."""
+    for _ in range(warmup):
+        fn()
+    n = 1
+    while True:  # calibrate a batch to about seconds / 5
+        t = time.perf_counter()
+        for _ in range(n):
+            fn()
+        if time.perf_counter() - t > seconds / 25 or n > 10 ** 6:
+            break
+        n *= 2
+    batches = []
+    for _ in range(5):
+        t = time.perf_counter()
+        for _ in range(n):
+            fn()
+        batches.append((time.perf_counter() - t) / n * 1e6)
+    return float(np.median(batches))
+
+
+def micro(params: RigParams, *, seconds: float = 1.0) -> dict[str, Any]:
+    """Per-sample costs [us] and their baselines."""
+    out: dict[str, Any] = {}
+    n1o, n2o = pump_offset_speeds(params, 12.0, p_static=params.static_load_pressure_MPa)
+    pump, valve = Plant(params, "pump"), Plant(params, "valve")
+    out["plant_step_us_pump"] = _per_call_us(lambda: pump.step((n1o, n2o)), seconds=seconds)
+    out["plant_step_us_valve"] = _per_call_us(lambda: valve.step((0.2,)), seconds=seconds)
+    coeffs, state = valve.coeffs, valve.state.copy()
+    buf = np.zeros((1, N_STATES))
+    u = np.array([0.2, coeffs.supply_speed])
+
+    def rhs(_t: float, y: np.ndarray) -> np.ndarray:
+        rig_rhs(y[None, :], u, coeffs, buf)
+        return buf[0].copy()
+
+    out["plant_step_us_valve_solve_ivp"] = _per_call_us(
+        lambda: solve_ivp(rhs, (0.0, 1e-3), state, rtol=1e-6, atol=1e-9), seconds=seconds,
+        warmup=5)
+
+    z = np.array([50.0, 4.1, 7.9])
+    kf = make_estimator(params, "pump")
+    kf.step(z, np.array([n1o, n2o]))
+    speeds = np.array([n1o, n2o])
+    out["kf_step_us"] = _per_call_us(lambda: kf.step(z, speeds), seconds=seconds)
+    bare = KalmanFilter(dim_x=4, dim_z=3, dim_u=3)
+    bare.F, bare.B, bare.H, bare.Q, bare.R = kf.kf.F, kf.kf.B, kf.kf.H, kf.kf.Q, kf.kf.R
+    u3 = np.array([n1o, n2o, 1.0])
+
+    def bare_step() -> None:
+        bare.predict(u=u3)
+        bare.update(z)
+
+    out["kf_bare_filterpy_us"] = _per_call_us(bare_step, seconds=seconds)
+
+    zv = np.array([50.0, 1.0, 1.9])
+    ukf, naive = make_estimator(params, "valve", EstimatorConfig()), PerSigmaPointUKF(params)
+    ukf.step(zv, 0.1)
+    naive.step(zv, 0.1)
+    out["ukf_step_us"] = _per_call_us(lambda: ukf.step(zv, 0.1), seconds=seconds)
+    out["ukf_naive_step_us"] = _per_call_us(lambda: naive.step(zv, 0.1), seconds=seconds)
+
+    law = make_law(params, "pump", LawConfig())
+    pls = params.static_load_pressure_MPa
+    out["controller_step_us"] = _per_call_us(lambda: law.command(50.5, 50.0, 1.0, pls),
+                                             seconds=seconds)
+    K = law.K.reshape(1, 3)
+    e = np.array([-0.5, 1.0, 0.0])
+    out["controller_numpy_us"] = _per_call_us(lambda: -(K @ e), seconds=seconds)
+    vlaw = make_law(params, "valve", LawConfig())
+    out["controller_step_us_valve"] = _per_call_us(lambda: vlaw.command(50.5, 50.0, 1.0, pls),
+                                                   seconds=seconds)
+    out["plant_step_us"] = max(out["plant_step_us_pump"], out["plant_step_us_valve"])
+    out["ukf_speedup"] = out["ukf_naive_step_us"] / out["ukf_step_us"]
+    return out
+
+
+def offline(*, duration: float) -> dict[str, Any]:
+    """Real-time factor of a closed-loop chirp of each drive, and the scaling."""
+    out: dict[str, Any] = {}
+    for mode in ("pump", "valve"):
+        config = run_config(mode=mode, reference="chirp", duration=duration)
+        simulate(run_config(mode=mode, reference="chirp", duration=0.2))  # compile, warm up
+        t = time.perf_counter()
+        simulate(config, progress=False)
+        wall = time.perf_counter() - t
+        out[f"offline_rtf_{mode}"] = duration / wall
+        out[f"offline_wall_s_{mode}"] = wall
+    # scaling: a 10x longer run against a short one (pump drive)
+    short = max(duration / 10.0, 1.0)
+    walls, peaks = {}, {}
+    for d in (short, 10 * short):
+        gc.collect()
+        tracemalloc.start()
+        t = time.perf_counter()
+        simulate(run_config(mode="pump", reference="chirp", duration=d), progress=False)
+        walls[d] = time.perf_counter() - t
+        peaks[d] = tracemalloc.get_traced_memory()[1] / 2 ** 20
+        tracemalloc.stop()
+    out["scaling"] = {"short_s": short, "long_s": 10 * short,
+                      "time_ratio": walls[10 * short] / walls[short],
+                      "peak_mib_short": peaks[short], "peak_mib_long": peaks[10 * short],
+                      "record_mib_per_s": 17 * 8 * 1000 / 2 ** 20}
+    return out
+
+
+def lockstep(*, duration: float, workdir: Path) -> dict[str, Any]:
+    """Lockstep samples per second of each drive, events vs single-threaded executor."""
+    out: dict[str, Any] = {}
+    for mode in ("pump", "valve"):
+        for executor in ("events", "single"):
+            config = run_config(mode=mode, reference="chirp", duration=duration)
+            r = launch(config, clock="lockstep", executor=executor,
+                       workdir=workdir / f"lockstep_{mode}_{executor}")
+            rate = r.plant_stats.get("steps_per_s", math.nan) if r.ok else math.nan
+            key = f"lockstep_steps_per_s_{mode}" + ("" if executor == "events" else "_single")
+            out[key] = rate
+    return out
+
+
+def realtime(*, duration: float, workdir: Path) -> dict[str, Any]:
+    """Realtime latency and missed deadlines of each drive, events vs single executor."""
+    out: dict[str, Any] = {}
+    for mode in ("pump", "valve"):
+        for executor in ("events", "single"):
+            config = run_config(mode=mode, reference="sine", duration=duration)
+            r = launch(config, clock="realtime", executor=executor,
+                       workdir=workdir / f"realtime_{mode}_{executor}")
+            s = r.plant_stats
+            suffix = f"_{mode}" + ("" if executor == "events" else "_single")
+            for key in ("latency_p50_us", "latency_p99_us", "latency_max_us", "missed_ratio",
+                        "max_consecutive_misses"):
+                out[f"realtime_{key}{suffix}"] = s.get(key, math.nan) if r.ok else math.nan
+    for key in ("latency_p50_us", "latency_p99_us", "missed_ratio"):
+        out[f"realtime_{key}"] = max(out[f"realtime_{key}_pump"], out[f"realtime_{key}_valve"])
+    return out
+
+
+def run(*, quick: bool = False, sections: tuple[str, ...] = ("micro", "offline", "lockstep",
+                                                              "realtime"),
+        workdir: str | Path | None = None, progress: Callable[[str], None] | None = None
+        ) -> dict[str, Any]:
+    """Run the benchmark sections; the result has every key of ``KEYS`` (NaN if skipped)."""
+    say = progress or (lambda _m: None)
+    work = Path(workdir) if workdir else Path(tempfile.mkdtemp(prefix="hydro-bench-"))
+    params = RigParams()
+    detail: dict[str, Any] = {"quick": quick, "cpus": os.cpu_count()}
+    if "micro" in sections:
+        say("per-sample costs")
+        detail.update(micro(params, seconds=0.5 if quick else 2.0))
+    if "offline" in sections:
+        say("offline real-time factor")
+        detail.update(offline(duration=10.0 if quick else 100.0))
+    if "lockstep" in sections:
+        say("lockstep graph throughput")
+        detail.update(lockstep(duration=3.0 if quick else 10.0, workdir=work))
+    if "realtime" in sections:
+        say("realtime latency")
+        detail.update(realtime(duration=5.0 if quick else 30.0, workdir=work))
+    result = {k: float(detail.get(k, math.nan)) for k in KEYS}
+    result["detail"] = detail
+    return result

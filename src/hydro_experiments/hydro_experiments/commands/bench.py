@@ -1,0 +1,103 @@
+"""``hydro bench``: per-sample costs, real-time factors, graph throughput and latency."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+SECTIONS = ("micro", "offline", "lockstep", "realtime")
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="measure costs, real-time factors, graph throughput "
+                                     "and latency (each next to its baseline)")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.add_argument("--quick", action="store_true",
+                   help="short signals (10 s offline, 3 s lockstep, 5 s realtime)")
+    p.add_argument("--only", metavar="SECTION[,SECTION]",
+                   help=f"run only these sections ({', '.join(SECTIONS)})")
+    p.add_argument("--workdir", metavar="DIR", help="keep the graph runs' logs here")
+    p.set_defaults(run=run)
+
+
+def _nan_to_none(value):  # type: ignore[no-untyped-def]
+    if isinstance(value, dict):
+        return {k: _nan_to_none(v) for k, v in value.items()}
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    return value
+
+
+def _fmt(v: float, unit: str = "") -> str:
+    return "n/a" if isinstance(v, float) and math.isnan(v) else f"{v:.1f}{unit}"
+
+
+def table(result: dict) -> str:
+    """The readable benchmark table (figure, value, baseline, ratio)."""
+    d = result["detail"]
+    rows = []
+
+    def row(name: str, value: float, base_name: str = "", base: float = math.nan,
+            unit: str = "") -> None:
+        ratio = base / value if base_name and value and not math.isnan(base) else math.nan
+        rows.append(f"  {name:<34} {_fmt(value, unit):>12}   {base_name:<34} "
+                    f"{_fmt(base, unit):>12}   {'' if math.isnan(ratio) else f'{ratio:.1f}x'}")
+
+    if "plant_step_us_pump" in d:
+        rows.append("per-sample cost [us]")
+        row("plant step, pump (RK4, numba)", d["plant_step_us_pump"])
+        row("plant step, valve (RK4, numba)", d["plant_step_us_valve"], "valve, solve_ivp",
+            d["plant_step_us_valve_solve_ivp"])
+        row("KF step (pump)", d["kf_step_us"], "bare filterpy predict+update",
+            d["kf_bare_filterpy_us"])
+        row("UKF step, batched sigma points", d["ukf_step_us"], "stock filterpy, per point",
+            d["ukf_naive_step_us"])
+        row("controller step, pump law", d["controller_step_us"], "numpy -K @ e",
+            d["controller_numpy_us"])
+        row("controller step, valve law", d["controller_step_us_valve"])
+    if "offline_rtf_pump" in d:
+        rows.append("offline closed-loop chirp [x real time]")
+        row("real-time factor, pump", d["offline_rtf_pump"])
+        row("real-time factor, valve", d["offline_rtf_valve"])
+        s = d["scaling"]
+        rows.append(f"  scaling: {s['long_s']:g} s run / {s['short_s']:g} s run = "
+                    f"{s['time_ratio']:.2f}x the time; peak memory {s['peak_mib_short']:.1f} -> "
+                    f"{s['peak_mib_long']:.1f} MiB (records {s['record_mib_per_s']:.2f} MiB/s)")
+    if "lockstep_steps_per_s_pump" in d:
+        rows.append("lockstep graph [samples/s]")
+        for m in ("pump", "valve"):
+            row(f"{m}, events executor", d[f"lockstep_steps_per_s_{m}"],
+                "single-threaded executor", d[f"lockstep_steps_per_s_{m}_single"])
+    if "realtime_latency_p50_us_pump" in d:
+        rows.append("realtime loop, latency sensor stamp -> command [us]")
+        for m in ("pump", "valve"):
+            for ex, suffix in (("events", ""), ("single", "_single")):
+                rows.append(
+                    f"  {m}, {ex:<6}: p50 {_fmt(d[f'realtime_latency_p50_us_{m}{suffix}'])}  "
+                    f"p99 {_fmt(d[f'realtime_latency_p99_us_{m}{suffix}'])}  "
+                    f"max {_fmt(d[f'realtime_latency_max_us_{m}{suffix}'])}  missed "
+                    f"{100 * d[f'realtime_missed_ratio_{m}{suffix}']:.2f} %  longest run of "
+                    f"misses {d[f'realtime_max_consecutive_misses_{m}{suffix}']}")
+    return "\n".join(rows)
+
+
+def run(args: argparse.Namespace) -> int:
+    from hydro_experiments.bench import run as bench
+    from hydro_plant.errors import ParameterError
+
+    sections = tuple(SECTIONS)
+    if args.only:
+        sections = tuple(s.strip() for s in args.only.split(","))
+        bad = [s for s in sections if s not in SECTIONS]
+        if bad:
+            raise ParameterError(f"--only {args.only!r}: unknown section(s) {bad} "
+                                 f"(allowed: {', '.join(SECTIONS)})")
+    result = bench(quick=args.quick, sections=sections, workdir=args.workdir,
+                   progress=lambda m: print(f"bench: {m} ...", file=sys.stderr, flush=True))
+    if args.json:  # strict JSON: a figure that was not measured is null, not NaN
+        print(json.dumps(_nan_to_none(result), default=float, allow_nan=False))
+    else:
+        print(table(result))
+    return 0
