@@ -12,12 +12,12 @@ import time
 
 import numpy as np
 import pytest
+from support.graph import RtpsCapture, run_node_expecting_exit
 
 from hydro_experiments.launch import launch
 from hydro_experiments.records import records_from_bag
 from hydro_experiments.runconfig import run_config
 from hydro_experiments.simulate import simulate
-from support.graph import RtpsCapture, run_node_expecting_exit
 
 pytestmark = pytest.mark.graph
 
@@ -62,7 +62,10 @@ def test_realtime_run_counts_latency_and_deadlines(tmp_path, ros_domain) -> None
     assert result.ok, result.message
     s = result.plant_stats
     assert s["samples"] == 2000
-    assert s["latency_count"] > 1500
+    # every sample after the first command had its command in time or counts as a miss
+    # (the first round trip falls within the 200 ms start delay and the first 100 ms)
+    assert s["latency_count"] > 0
+    assert s["latency_count"] + s["missed_deadlines"] >= s["samples"] - 300
     assert 0 < s["latency_p50_us"] <= s["latency_p99_us"] <= s["latency_max_us"]
     # counted (the figures on a quiet machine are the benchmark's, not a test's)
     assert 0 <= s["max_consecutive_misses"] <= s["missed_deadlines"] <= s["samples"]

@@ -92,7 +92,7 @@ class Listener:
     def listen(self, topics: dict[str, type]) -> None:
         """Subscribe (before spinning starts) and spin in a thread."""
         for topic, cls in topics.items():
-            self.node.create_subscription(cls, topic, self._recorder(topic), hi.DATA_QOS,
+            self.node.create_subscription(cls, topic, self._recorder(topic), hi.SUBSCRIBE_QOS,
                                           raw=True)
         self._thread = threading.Thread(target=self.executor.spin, daemon=True)
         self._thread.start()

@@ -9,9 +9,11 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', ['hydro_msgs_py/config/fastdds_profile.xml']),
     ],
+    package_data={package_name: ['config/*.xml']},
     install_requires=['setuptools', 'numpy'],
-    zip_safe=True,
+    zip_safe=False,
     maintainer='hydro-servo developers',
     maintainer_email='hydro-servo@example.org',
     description='hydro-servo interface: topic names, QoS profiles, joint names and SI conversion for standard sensor_msgs/std_msgs messages.',

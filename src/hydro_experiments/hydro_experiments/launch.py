@@ -23,6 +23,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -156,17 +157,23 @@ def write_params(nodes: list[NodeSpec], path: Path) -> Path:
 
 
 class Graph:
-    """The running processes of one launch (context manager: always stopped)."""
+    """The running processes of one launch (context manager: always stopped).
 
-    def __init__(self, nodes: list[NodeSpec], params_file: Path, workdir: Path) -> None:
+    ``env``: the processes' environment (default: this process'), e.g. another
+    ``ROS_DOMAIN_ID`` (:func:`hydro_experiments.domains.local_env`).
+    """
+
+    def __init__(self, nodes: list[NodeSpec], params_file: Path, workdir: Path, *,
+                 env: Mapping[str, str] | None = None) -> None:
         self.nodes = nodes
         self.params_file = params_file
         self.workdir = workdir
+        self.env = dict(env) if env is not None else None
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self.logs: dict[str, Path] = {}
 
     def start(self) -> None:
-        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        env = {**(os.environ if self.env is None else self.env), "PYTHONUNBUFFERED": "1"}
         for n in self.nodes:
             log = self.workdir / f"{n.name}.log"
             self.logs[n.name] = log
@@ -253,7 +260,8 @@ def launch(config: RunConfig, *, clock: str = "lockstep", source: str = "sim",
            record: str | Path | None = None, workdir: str | Path | None = None,
            timeout: float | None = None, executor: str = "events",
            echo: bool = False, arm: bool = False,
-           daq: dict[str, Any] | None = None) -> LaunchResult:
+           daq: dict[str, Any] | None = None,
+           env: Mapping[str, str] | None = None) -> LaunchResult:
     """Run ``config`` on the node graph and return what happened.
 
     With ``source="daq"`` (the rig) the DAQ bridge is configured through its lifecycle
@@ -272,6 +280,9 @@ def launch(config: RunConfig, *, clock: str = "lockstep", source: str = "sim",
         Wall-clock limit [s]; default generous for the clock (lockstep at 200 steps/s).
     echo
         Print progress lines to stderr.
+    env
+        Environment of the node processes (default: this process'); lets two graphs
+        run at the same time on different ``ROS_DOMAIN_ID`` s.
     """
     record_path = Path(record) if record is not None else None
     if record_path is not None and record_path.exists():
@@ -293,7 +304,7 @@ def launch(config: RunConfig, *, clock: str = "lockstep", source: str = "sim",
     recorders = [n.name for n in nodes if n.role == "recorder"]
     start = time.monotonic()
     message = ""
-    graph = Graph(nodes, params_file, work)
+    graph = Graph(nodes, params_file, work, env=env)
     try:
         with graph:
             if echo:

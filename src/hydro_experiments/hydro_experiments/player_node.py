@@ -59,7 +59,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import rclpy
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.publisher import Publisher
@@ -71,7 +70,7 @@ from hydro_experiments.bag import BagError, BagReader
 from hydro_experiments.recorder_node import StringListSpec, message_class
 from hydro_msgs_py import interface as hi
 from hydro_msgs_py.errors import ParameterError
-from hydro_msgs_py.node_support import COMMON, ParamSpec, declare, run_node, spec
+from hydro_msgs_py.node_support import COMMON, ParamSpec, declare, request_stop, run_node, spec
 
 __all__ = ["SPECS", "BATCH_NS", "Schedule", "load_schedule", "PlayerNode", "main"]
 
@@ -226,7 +225,10 @@ def _publisher_qos(topic: str, conn: Connection) -> QoSProfile:
                           reliability=base.reliability, durability=base.durability)
     reliable = (topic.startswith("/hydro/")
                 or any(q.reliability == QosReliability.RELIABLE for q in recorded))
-    latched = all(q.durability == QosDurability.TRANSIENT_LOCAL for q in recorded)
+    # /hydro data is offered transient-local, as the graph's own publishers do: then the
+    # graph's lockstep inputs (transient-local) match a replay of any bag
+    latched = (topic.startswith("/hydro/")
+               or all(q.durability == QosDurability.TRANSIENT_LOCAL for q in recorded))
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST, depth=max([MIN_DEPTH, *(q.depth for q in recorded)]),
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
@@ -340,13 +342,13 @@ class PlayerNode(Node):
                 f"played {self.published} messages in {self._wall_ns * 1e-9:.3f} s")
             if self.exit_when_done:
                 self.write_stats()
-                rclpy.try_shutdown()
+                request_stop()
         except Exception as err:  # noqa: BLE001 - a stop during publish: context gone
             if not self._stop.is_set():
                 self.state = "failed"
                 self.exit_code = 1
                 self.get_logger().error(f"playback failed: {err!r}")
-                rclpy.try_shutdown()
+                request_stop()
 
     def _wait_for_acks(self) -> None:
         """Give reliable subscribers up to ``ack_timeout`` (in all) to acknowledge."""
@@ -381,7 +383,7 @@ class PlayerNode(Node):
                     f"{self.start_timeout:g} s (subscribers per topic: {counts})")
                 self.state = "failed"
                 self.exit_code = 1
-                rclpy.try_shutdown()
+                request_stop()
                 return False
             time.sleep(0.01)
         return False

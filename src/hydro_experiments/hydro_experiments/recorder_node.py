@@ -30,7 +30,8 @@ What ``ros2 bag record`` does, for machines with only pip-installed ROS, on top 
   recovers the rest); SIGINT/SIGTERM first take whatever DDS has already delivered to
   the recorder's subscriptions, then close the bag completely (summary, footer,
   ``metadata.yaml``). With ``status_period`` the node logs its written and flushed
-  counts (the flushed count is what survives a kill).
+  counts, the flushed ones also per topic as JSON (the flushed count is what survives a
+  kill): ``status: N messages written, M flushed; per topic {"/hydro/...": m, ...}``.
 * **Write errors** (disk full, file size limit): the error is logged with the number of
   recoverable messages and the ``hydro bag reindex`` command, recording stops, the file
   is released and the node exits with status 1.
@@ -53,7 +54,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
@@ -64,7 +64,7 @@ from rosbags.interfaces import Qos
 from hydro_experiments.bag import BagError, BagWriter, qos_profile
 from hydro_msgs_py import interface as hi
 from hydro_msgs_py.errors import ParameterError
-from hydro_msgs_py.node_support import COMMON, ParamSpec, declare, run_node, spec
+from hydro_msgs_py.node_support import COMMON, ParamSpec, declare, request_stop, run_node, spec
 
 __all__ = ["SPECS", "DISCOVERY_PERIOD_S", "StringListSpec", "RecorderNode", "message_class",
            "offered_qos", "matching_qos", "main"]
@@ -338,7 +338,8 @@ class RecorderNode(Node):
     def _log_status(self) -> None:
         w = self.writer
         self.get_logger().info(f"status: {w.messages_written} messages written, "
-                               f"{w.messages_flushed} flushed")
+                               f"{w.messages_flushed} flushed; per topic "
+                               f"{json.dumps(w.flushed_per_topic(), sort_keys=True)}")
 
     # ------------------------------------------------------------------ end
     def _write_failed(self, err: BagError) -> None:
@@ -353,7 +354,7 @@ class RecorderNode(Node):
         self.get_logger().error(f"recording stopped: {err}{hint}")
         self._stop_timers()
         self.writer.close()  # after an error: only releases the file; later writes raise
-        rclpy.try_shutdown()
+        request_stop()
 
     def _stop_timers(self) -> None:
         for timer in getattr(self, "_timers", []):

@@ -71,8 +71,9 @@ def records_from_bag(path: str | Path) -> dict[str, Any]:
     stamped = {t: a for t, a in data.items() if a.stamp is not None and len(a)}
     if hi.ROD_POSITION not in stamped:
         raise HydroError(f"bag {str(path)!r} has no {hi.ROD_POSITION} samples")
-    first = min(int(a.stamp.min()) for a in stamped.values())  # type: ignore[union-attr]
-    last = max(int(a.stamp.max()) for a in stamped.values())  # type: ignore[union-attr]
+    # the run's samples are the source's: the reference runs ahead of them (lockstep)
+    rod = stamped[hi.ROD_POSITION].stamp
+    first, last = int(rod.min()), int(rod.max())  # type: ignore[union-attr]
     n = (last - first) // PERIOD + 1
     idx = {t: ((a.stamp - first) // PERIOD).astype(np.int64)  # type: ignore[operator]
            for t, a in stamped.items()}

@@ -71,7 +71,7 @@ __all__ = [
     "CLOCK", "ROD_POSITION", "PRESSURE_A", "PRESSURE_B", "PRESSURE_SUPPLY", "PUMP_SPEED",
     "SPOOL_POSITION", "PUMP_COMMAND", "SPOOL_COMMAND", "REFERENCE", "ESTIMATE",
     "ESTIMATE_PRESSURE_A", "ESTIMATE_PRESSURE_B", "SIM_STATE", "DAQ_OUTPUTS", "DIAGNOSTICS",
-    "CLOCK_PERIOD_NS", "REFERENCE_LEAD_NS", "DATA_QOS", "INPUT_QOS", "LATEST_QOS", "CLOCK_QOS", "DIAGNOSTICS_QOS", "input_qos", "FRAME_ID", "SAMPLE_PERIOD_NS",
+    "CLOCK_PERIOD_NS", "REFERENCE_LEAD_NS", "DATA_QOS", "INPUT_QOS", "SUBSCRIBE_QOS", "LATEST_QOS", "CLOCK_QOS", "DIAGNOSTICS_QOS", "input_qos", "FRAME_ID", "SAMPLE_PERIOD_NS",
     "TOPIC_TYPES", "topics_for_mode", "measurement_topics", "command_topic",
     "stamp_ns", "to_stamp", "Messages", "diagnostics", "OK", "WARN", "ERROR",
 ]
@@ -116,6 +116,11 @@ DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
 INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# A listener of any /hydro topic (tools, probes, tests): every sample from now on; matches
+# every publisher, transient-local or volatile.
+SUBSCRIBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                           reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.VOLATILE)
 # Realtime control inputs: the newest sample wins; a node that falls behind skips
 # samples instead of working through a growing queue (latency must stay bounded).
 LATEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,

@@ -16,9 +16,13 @@ from __future__ import annotations
 import math
 import os
 import re
+import signal
 import sys
+import threading
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import rclpy
@@ -29,15 +33,27 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from hydro_msgs_py.errors import HydroError, ParameterError
 
 __all__ = ["ParamSpec", "COMMON", "declare", "run_node", "make_executor", "spec",
-           "check_params_file", "ros_params_file_problem"]
+           "check_params_file", "ros_params_file_problem", "request_stop",
+           "use_fastdds_profile", "FASTDDS_PROFILE"]
 
 IGNORED = ("use_sim_time", "start_type_description_service")
+FASTDDS_PROFILE = Path(__file__).with_name("config") / "fastdds_profile.xml"
+
+
+def use_fastdds_profile() -> None:
+    """Make Fast DDS load the project's profile (``config/fastdds_profile.xml``: shared
+    memory sized for 1 kHz bursts, UDP on loopback only, 50 ms heartbeats) unless the
+    user set ``FASTDDS_DEFAULT_PROFILES_FILE`` already. Call before :func:`rclpy.init`."""
+    if "FASTDDS_DEFAULT_PROFILES_FILE" not in os.environ and FASTDDS_PROFILE.is_file():
+        os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = str(FASTDDS_PROFILE)
 PARAMS_FILE = "params_file"  #: the rig parameter file of COMMON
 ROS_PARAMS_FILE_FORM = ("a YAML file of the form `<node name or /**>: {ros__parameters: "
                         "{<name>: <value>, ...}}`, as the params.yaml of `hydro launch --workdir DIR`")
@@ -284,6 +300,36 @@ def make_executor(kind: str) -> Any:
     return SingleThreadedExecutor()
 
 
+_STOP = threading.Event()
+FLUSH_TIMEOUT_S = 2.0  # how long a stopping node waits for its last messages to be acked
+
+
+def request_stop() -> None:
+    """Ask :func:`run_node` to end the node (a run that finished, a fatal error): it
+    stops spinning, lets every publisher deliver what it published, then shuts down."""
+    _STOP.set()
+
+
+def _on_signal(signum: int, _frame: Any) -> None:
+    if _STOP.is_set():  # a second Ctrl-C: do not wait any longer
+        raise KeyboardInterrupt
+    _STOP.set()
+
+
+def _flush(node: Any, timeout_s: float) -> None:
+    """Wait (bounded) until every reliable publisher's samples are acknowledged, so a
+    recorder still receives the last samples of a node that exits."""
+    deadline = time.monotonic() + timeout_s
+    for pub in list(getattr(node, "publishers", [])):
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return
+        try:
+            pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+        except Exception:  # noqa: BLE001 - the context may already be gone
+            return
+
+
 def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, *,
              name: str) -> int:
     """The ``main`` of a node: build it, spin it, shut down cleanly; the exit status.
@@ -291,41 +337,52 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, *,
     ``factory`` builds the node (after :func:`rclpy.init`); it raises
     :class:`HydroError` for bad parameters (exit status 2, message on stderr). The node
     may define ``executor_kind`` (default ``events``), ``close()`` (called on every
-    way out) and ``exit_code`` (returned after a normal end, default 0).
+    way out) and ``exit_code`` (returned after a normal end, default 0); it ends itself
+    with :func:`request_stop`. SIGINT and SIGTERM stop the node the same way: the
+    executor stops, ``close()`` runs, every publisher gets up to ``FLUSH_TIMEOUT_S`` to
+    have its last samples acknowledged (a recorder must not lose a node's last
+    samples), then the node is destroyed. A second signal does not wait.
     """
+    use_fastdds_profile()
     try:
-        rclpy.init(args=list(args) if args is not None else None)
+        rclpy.init(args=list(args) if args is not None else None,
+                   signal_handler_options=SignalHandlerOptions.NO)
     except RuntimeError as err:  # rclpy's RCLError: rcl refused the ROS arguments
         problem = ros_params_file_problem(str(err))
         if problem is None:
             raise
         print(f"{name}: error: {problem}", file=sys.stderr, flush=True)
         return 2
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _on_signal)
     node = None
+    interrupted = False
     try:
         node = factory()
         executor = make_executor(getattr(node, "executor_kind", "events"))
         executor.add_node(node)
         node.executor_ref = executor
-        # EventsExecutor.spin() does not return when SIGINT/SIGTERM shut the context
-        # down (seen with rclpy 7.1.6); spin_once with a timeout checks the context.
-        while rclpy.ok():
+        # EventsExecutor.spin() does not return on shutdown (seen with rclpy 7.1.6);
+        # spin_once with a timeout lets the loop see a stop request.
+        while rclpy.ok() and not _STOP.is_set():
             try:
                 executor.spin_once(timeout_sec=0.1)
             except RuntimeError:
                 if rclpy.ok():
                     raise
-                break  # the context went down under a callback (SIGINT during a take)
+                break  # the context went down under a callback
     except HydroError as err:
         print(f"{name}: error: {err}", file=sys.stderr, flush=True)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        interrupted = True
     finally:
         if node is not None:
             close = getattr(node, "close", None)
             if close is not None:
                 close()
+            if not interrupted and rclpy.ok():
+                _flush(node, FLUSH_TIMEOUT_S)
             try:
                 node.destroy_node()
             except Exception:  # noqa: BLE001 - best effort at shutdown

@@ -28,12 +28,11 @@ import time
 from typing import Any
 
 import numpy as np
-import rclpy
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hydro_msgs_py import interface as hi
-from hydro_msgs_py.node_support import COMMON, declare, run_node, spec
+from hydro_msgs_py.node_support import COMMON, declare, request_stop, run_node, spec
 from hydro_msgs_py.sample_source import MeasurementPublisher, SampleLoop
 from hydro_plant.params import load_params
 from hydro_plant.plant import Plant
@@ -166,7 +165,7 @@ class PlantNode(Node):
         self.publish_diagnostics()
         self.write_stats()
         self.get_logger().info(f"run ended at sample {self.loop.k}: {self.loop.state}")
-        rclpy.try_shutdown()
+        request_stop()
 
     def write_stats(self) -> None:
         if self.stats_file:
