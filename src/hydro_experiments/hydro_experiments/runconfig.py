@@ -9,7 +9,9 @@ cannot drift apart.
 
 A chirp or open-loop sweep runs over the whole run duration (the thesis' 100 s / 70 s
 tests are ``--duration 100`` / ``70``); the open-loop decay's time constant scales
-with it (13.77 s for 70 s).
+with it (13.77 s for 70 s). ``hold`` is a constant position reference (``offset``,
+default 50 mm): the closed loop holding the cylinder at rest, the "trial and error" of
+the leakage identification (5.1.1).
 """
 
 from __future__ import annotations
@@ -20,15 +22,16 @@ from dataclasses import dataclass, field, replace
 from hydro_controller.laws import LawConfig
 from hydro_controller.references import Reference, thesis_reference
 from hydro_estimator.common import EstimatorConfig
+from hydro_msgs_py.units import M_PER_MM
 from hydro_plant.errors import ParameterError
 from hydro_plant.params import RigParams, load_params
-from hydro_msgs_py.units import M_PER_MM
 
 __all__ = ["RunConfig", "run_config", "REFERENCES", "MODES"]
 
 MODES = ("pump", "valve")
-REFERENCES = ("step", "sine", "chirp", "openloop", "friction")
+REFERENCES = ("step", "sine", "chirp", "openloop", "friction", "hold")
 OPEN_LOOP_TAU_PER_S = 13.77 / 70.0  # 5.4.2: tau 13.77 s over a 70 s sweep
+HOLD_POSITION_MM = 50.0  # the position the thesis' tests work around (5.1.2, 5.2)
 
 
 @dataclass(frozen=True)
@@ -98,11 +101,15 @@ def run_config(*, mode: str, reference: str, duration: float, amplitude: float |
         rig = rig.with_values({"valve_circuit": {"relief_pressure_MPa": supply_pressure}})
     open_loop = reference == "openloop"
     scale = 1.0 if open_loop else 1.0 / M_PER_MM  # SI options -> mm
-    ref = thesis_reference(
-        reference, mode,
-        amplitude=None if amplitude is None else amplitude * scale,
-        offset=None if offset is None else offset * scale,
-        frequency=frequency, f0=f0, f1=f1, duration=duration)
+    if reference == "hold":  # 5.1.1: the cylinder held at rest at one position
+        ref = Reference("constant", offset=HOLD_POSITION_MM if offset is None
+                        else offset * scale)
+    else:
+        ref = thesis_reference(
+            reference, mode,
+            amplitude=None if amplitude is None else amplitude * scale,
+            offset=None if offset is None else offset * scale,
+            frequency=frequency, f0=f0, f1=f1, duration=duration)
     if ref.kind == "decaying_sweep":
         ref = replace(ref, tau=OPEN_LOOP_TAU_PER_S * duration)
     law_name = "open_loop" if open_loop else (law or "state_feedback")
