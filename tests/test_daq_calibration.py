@@ -6,6 +6,10 @@ import copy
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose
+
 from hydro_daq.calibration import (
     ChannelCalibration,
     calibration_from_dict,
@@ -19,9 +23,6 @@ from hydro_daq.calibration import (
 from hydro_daq.errors import CalibrationError
 from hydro_plant.errors import HydroError
 from hydro_plant.params import PumpCircuit, RigParams
-from hypothesis import given, settings
-from hypothesis import strategies as st
-from numpy.testing import assert_allclose
 
 LSB = 20.0 / 4096.0  # NI 6025E: 12 bits over +-10 V (section 3.1)
 

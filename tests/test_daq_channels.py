@@ -7,11 +7,11 @@ from pathlib import Path
 
 import pytest
 import yaml
+
+import hydro_daq
 from hydro_daq.calibration import load_calibration
 from hydro_daq.channels import channel_map_from_dict, default_channel_map, load_channel_map
 from hydro_daq.errors import ChannelMapError
-
-import hydro_daq
 
 CONFIG = Path(hydro_daq.__file__).parent / "config"
 

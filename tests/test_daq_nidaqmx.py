@@ -14,10 +14,6 @@ from typing import Any
 import pytest
 
 nidaqmx = pytest.importorskip("nidaqmx")
-from hydro_daq.backends import make_backend  # noqa: E402
-from hydro_daq.backends.nidaqmx_backend import NidaqmxBackend  # noqa: E402
-from hydro_daq.channels import ChannelMap, default_channel_map  # noqa: E402
-from hydro_daq.errors import DaqError  # noqa: E402
 from nidaqmx.constants import (  # noqa: E402
     AcquisitionType,
     Level,
@@ -27,6 +23,11 @@ from nidaqmx.constants import (  # noqa: E402
 )
 from nidaqmx.errors import DaqError as NiDaqError  # noqa: E402
 from nidaqmx.errors import DaqNotFoundError  # noqa: E402
+
+from hydro_daq.backends import make_backend  # noqa: E402
+from hydro_daq.backends.nidaqmx_backend import NidaqmxBackend  # noqa: E402
+from hydro_daq.channels import ChannelMap, default_channel_map  # noqa: E402
+from hydro_daq.errors import DaqError  # noqa: E402
 
 
 class Log(list):

@@ -5,6 +5,10 @@ from __future__ import annotations
 import math
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose
+
 from hydro_daq.calibration import default_calibration
 from hydro_daq.channels import default_channel_map
 from hydro_daq.errors import SafetyError
@@ -18,9 +22,6 @@ from hydro_daq.safety import (
     default_safety_config,
 )
 from hydro_plant.errors import HydroError
-from hypothesis import given, settings
-from hypothesis import strategies as st
-from numpy.testing import assert_allclose
 
 MS = 1_000_000
 P1, P2 = "pump1_speed_command_rev_per_s", "pump2_speed_command_rev_per_s"
@@ -234,6 +235,41 @@ def test_measurement_checks_trip_with_their_reason(volts: dict, units: dict,
     assert d.state == State.TRIPPED and sup.trip_reason == reason and d.outputs == SAFE
 
 
+def test_a_position_jump_trips_wire_break_and_stays_lost_until_it_jumps_back() -> None:
+    # a broken wire of the 0-10 V position transducer reads the open input (0 V = 0 mm):
+    # no threshold sees it, but no rod moves 50 mm in 1 ms
+    sup = _armed(max_position_step_mm=5.0)
+    assert _step(sup, MS, {P1: 1.0, P2: 1.0}, units={**UNITS, "position_mm": 51.0}).commanded
+    d = _step(sup, 2 * MS, {P1: 1.0, P2: 1.0}, units={**UNITS, "position_mm": 0.0})
+    assert d.state == State.TRIPPED and d.outputs == SAFE and not d.enable
+    assert [(e.kind, e.reason) for e in d.events] == [("trip", Reason.WIRE_BREAK)]
+    assert "jumped from 51.00 to 0.00 mm" in d.events[0].message
+    for k in range(3, 6):  # a steady 0 mm reading stays a lost signal: no re-arming
+        _step(sup, k * MS, units={**UNITS, "position_mm": 0.0})
+        assert sup.measurement_faults == (Reason.WIRE_BREAK,)
+    sup.reset(6 * MS)
+    with pytest.raises(SafetyError, match="failed a check .*wire_break"):
+        sup.arm(6 * MS)
+    _step(sup, 7 * MS, units={**UNITS, "position_mm": 48.0})  # repaired: the reading is back
+    assert sup.measurement_faults == ()
+    assert sup.arm(7 * MS).kind == "armed"
+
+
+@pytest.mark.parametrize("x", [52.9, 47.1, 50.0])
+def test_position_steps_within_the_limit_are_motion(x: float) -> None:
+    sup = _armed(max_position_step_mm=3.0)
+    _step(sup, MS, {P1: 1.0, P2: 1.0})
+    d = _step(sup, 2 * MS, {P1: 1.0, P2: 1.0}, units={**UNITS, "position_mm": x})
+    assert d.commanded and d.state == State.ARMED
+
+
+def test_the_default_position_step_limit_is_five_times_the_fastest_rod() -> None:
+    cfg = default_safety_config(default_channel_map("pump"), default_calibration())
+    # 65 rev/s x 15600 mm^3/rev / 1001.4 mm^2 = 1.013 mm per 1 ms sample (Table 3-2, 3-3)
+    assert_allclose(cfg.max_position_step_mm, 5 * 65 * 15600 / (math.pi / 4 * (50**2 - 35**2))
+                    * 1e-3, rtol=1e-9)
+
+
 def test_time_going_backwards_trips() -> None:
     sup = _armed(now=5 * MS)
     d = _step(sup, 4 * MS, {P1: 1.0, P2: 1.0})
@@ -247,6 +283,7 @@ def test_time_going_backwards_trips() -> None:
     ({"stroke_limits_mm": (90.0, 10.0)}, "stroke_limits_mm"),
     ({"command_timeout_ns": 0}, r"command_timeout_ns = 0 ns is out of range"),
     ({"command_timeout_ns": 0.02}, "not an integer number of nanoseconds"),
+    ({"max_position_step_mm": 0.0}, r"max_position_step_mm = 0.0 is out of range"),
 ])
 def test_invalid_configs_are_refused(changes: dict, match: str) -> None:
     with pytest.raises(SafetyError, match=match):

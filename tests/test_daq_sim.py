@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numpy.testing import assert_allclose
+
 from hydro_daq.backends import make_backend
 from hydro_daq.backends.sim import SimBackend
 from hydro_daq.calibration import default_calibration
 from hydro_daq.channels import default_channel_map
 from hydro_daq.errors import DaqError
 from hydro_daq.safety import Command, Reason, State, Supervisor, default_safety_config
-from numpy.testing import assert_allclose
 
 LSB = 20.0 / 4096.0
 HALF_LSB = 0.5 * LSB + 1e-12

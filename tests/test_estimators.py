@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from filterpy.kalman import JulierSigmaPoints
 from numpy.testing import assert_allclose
 
 from hydro_estimator import EstimatorConfig, PerSigmaPointUKF, make_estimator
@@ -16,7 +17,6 @@ from hydro_plant.linear import pump_offset_speeds
 from hydro_plant.params import RigParams
 from hydro_plant.plant import Plant
 from hydro_plant.sensors import SensorModel
-from filterpy.kalman import JulierSigmaPoints
 
 P = RigParams()
 

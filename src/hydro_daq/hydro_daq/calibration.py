@@ -48,12 +48,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from hydro_plant.params import RigParams
 from numpy.typing import ArrayLike, NDArray
 
 from hydro_daq._files import read_shipped_yaml, read_yaml
 from hydro_daq.errors import CalibrationError
 from hydro_daq.signals import AI, AO, SIGNALS, signal_of_key
+from hydro_plant.params import RigParams
 
 __all__ = [
     "CARD_RANGE_V",

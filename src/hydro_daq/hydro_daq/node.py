@@ -118,7 +118,6 @@ from dataclasses import replace
 from typing import Any
 
 import numpy as np
-import rclpy
 from lifecycle_msgs.msg import Transition
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
@@ -133,7 +132,7 @@ from hydro_daq.safety import Reason, State, default_safety_config
 from hydro_daq.signals import AI, SIGNALS, engineering_key
 from hydro_msgs_py import interface as hi
 from hydro_msgs_py.errors import HydroError, ParameterError
-from hydro_msgs_py.node_support import COMMON, declare, run_node, spec
+from hydro_msgs_py.node_support import COMMON, declare, request_stop, run_node, spec
 from hydro_msgs_py.sample_source import MeasurementPublisher, SampleLoop, set_timer_slack_ns
 from hydro_plant.params import load_params
 
@@ -950,7 +949,7 @@ class DaqNode(LifecycleNode):
         self.write_stats()
         k = self.loop.k if self.loop is not None else 0
         self.get_logger().info(f"run ended at sample {k}: outputs safe")
-        rclpy.try_shutdown()
+        request_stop()
 
     def write_stats(self) -> None:
         if self.stats_file:

@@ -21,6 +21,11 @@ Checks of every :meth:`Supervisor.step` while armed, each a trip with a
 
 * sensor wire break: an input voltage below its ``wire_break_V`` threshold (a 4-20 mA
   loop below 4 mA reads below 0 V after the WAS4), or a missing / non-finite reading;
+  and the position signal lost: the position jumping by more than
+  ``max_position_step_mm`` between two steps, which no rod does (a broken wire of the
+  0-10 V position transducer reads the open input's voltage, 0 V = 0 mm in the
+  simulation, which the threshold cannot see). The signal stays lost — a failed check,
+  so arming is refused — until the reading jumps back;
 * over-pressure: a chamber pressure above ``max_pressure_MPa`` (the relief setting);
 * stroke soft limits: position outside ``stroke_limits_mm`` while the output drives
   further out (the direction is ``sum(extension_weight * output)``);
@@ -46,12 +51,11 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any
 
-from hydro_plant.params import RigParams
-
 from hydro_daq.calibration import RigCalibration
 from hydro_daq.channels import ChannelMap
 from hydro_daq.errors import SafetyError
 from hydro_daq.signals import engineering_key
+from hydro_plant.params import RigParams
 
 __all__ = [
     "State",
@@ -211,6 +215,9 @@ class SafetyConfig:
     bad_command_limit : int
         Bad commands in a row tolerated (each gives safe outputs) before a trip; 0 =
         trip at the first.
+    max_position_step_mm : float
+        A larger change of the position between two steps is a lost signal
+        (``wire_break``) [mm]; ``inf``: no such check.
     pressure_keys : tuple of str
         Engineering keys of the pressures checked against ``max_pressure_MPa``.
     position_key : str
@@ -227,6 +234,7 @@ class SafetyConfig:
     bad_command_limit: int = 0
     pressure_keys: tuple[str, ...] = ("pressure_a_MPa", "pressure_b_MPa")
     position_key: str = "position_mm"
+    max_position_step_mm: float = math.inf
 
     def __post_init__(self) -> None:
         if not self.outputs:
@@ -255,6 +263,11 @@ class SafetyConfig:
                            _ns(self.max_command_lead_ns, "max_command_lead_ns"))
         object.__setattr__(self, "bad_command_limit",
                            _ns(self.bad_command_limit, "bad_command_limit"))
+        step = float(self.max_position_step_mm)
+        if not step > 0:
+            raise SafetyError(f"max_position_step_mm = {step!r} is out of range (allowed: > 0, "
+                              f"inf for no check)")
+        object.__setattr__(self, "max_position_step_mm", step)
 
     @property
     def safe_outputs(self) -> dict[str, float]:
@@ -331,6 +344,8 @@ class Supervisor:
         self._bad_in_row = 0
         self._faults_ok = False
         self._active_faults: tuple[Reason, ...] = ()
+        self._last_position: float | None = None
+        self._position_lost = ""  # why the position signal is lost ("" = it is not)
 
     # ------------------------------------------------------------------ transitions
     def configure(self, config: SafetyConfig, now_ns: int = 0) -> Event:
@@ -531,6 +546,18 @@ class Supervisor:
             elif key in cfg.pressure_keys and value > cfg.max_pressure_MPa:
                 out.append((Reason.OVER_PRESSURE, f"{key} = {value:.3f} MPa is above the limit "
                                                   f"(allowed: <= {cfg.max_pressure_MPa:g} MPa)"))
+        x = units.get(cfg.position_key)
+        if x is not None and math.isfinite(x):
+            prev, self._last_position = self._last_position, float(x)
+            if prev is not None and abs(x - prev) > cfg.max_position_step_mm:
+                # no rod moves that far in one step: the signal went (or came back)
+                self._position_lost = "" if self._position_lost else (
+                    f"position jumped from {prev:.2f} to {x:.2f} mm in one step (allowed: <= "
+                    f"{cfg.max_position_step_mm:g} mm): the position signal is lost (a broken "
+                    f"wire of a 0-10 V transducer reads the open input); lost until the "
+                    f"reading jumps back")
+            if self._position_lost:
+                out.append((Reason.WIRE_BREAK, self._position_lost))
         return out
 
     def _check_command(self, now_ns: int, command: Any) -> tuple[Reason, str] | None:
@@ -612,7 +639,8 @@ def default_safety_config(channel_map: ChannelMap, calibration: RigCalibration,
                           relief_margin_MPa: float = 1.0,
                           stroke_margin_mm: float = 2.0,
                           pump_rate_rev_per_s2: float = 5000.0,
-                          spool_rate_V_per_s: float = 2000.0) -> SafetyConfig:
+                          spool_rate_V_per_s: float = 2000.0,
+                          position_step_factor: float = 5.0) -> SafetyConfig:
     """A supervisor configuration for a channel map, from the calibration and parameters.
 
     * outputs: ``valid`` = the calibrated range of the output channel; ``limit`` = that
@@ -626,7 +654,10 @@ def default_safety_config(channel_map: ChannelMap, calibration: RigCalibration,
       valve in the model, ``pump_max_pressure_MPa`` (a project choice below the pumps'
       continuous rating);
     * stroke soft limits: ``stroke_margin_mm`` inside ``[0, cylinder.stroke_mm]``;
-    * wire break thresholds: the channel map's ``wire_break_below_V``.
+    * wire break thresholds: the channel map's ``wire_break_below_V``; the position
+      signal is lost when it steps more than ``position_step_factor`` times what the rod
+      can travel in one sample at the pumps' maximum speed (5 x 1.01 mm on the thesis
+      rig).
     """
     params = params or RigParams()
     circuit = channel_map.circuit
@@ -654,6 +685,13 @@ def default_safety_config(channel_map: ChannelMap, calibration: RigCalibration,
     stroke = params.cylinder.stroke_mm
     pressures = tuple(engineering_key(n) for n in ("pressure_a", "pressure_b", "pressure_s")
                       if n in channel_map.input_names)
+    # the fastest the rod can go: pump 2 at its maximum speed into chamber B (3.16) (the
+    # valve circuit's rod is slower); a position step of 5x that in one sample is a lost
+    # signal, far above noise and quantisation (0.05 mm)
+    period_s = 1.0 / channel_map.timing.sample_rate_Hz
+    v_max = (params.pump_circuit.max_speed_rpm / 60.0
+             * params.pump_circuit.displacement_mm3_per_rev / params.cylinder.area_b_mm2)
+    max_step = max(position_step_factor * v_max * period_s, 1.0)
     timeout_ns = int(round(command_timeout_s * 1e9))
     return SafetyConfig(
         outputs=tuple(outputs), max_pressure_MPa=p_max,
@@ -661,4 +699,5 @@ def default_safety_config(channel_map: ChannelMap, calibration: RigCalibration,
         wire_break_V={c.name: float(c.wire_break_below_V) for c in channel_map.inputs
                       if c.wire_break_below_V is not None},
         command_timeout_ns=timeout_ns, max_command_age_ns=timeout_ns,
-        pressure_keys=pressures, position_key=engineering_key("position"))
+        pressure_keys=pressures, position_key=engineering_key("position"),
+        max_position_step_mm=max_step)

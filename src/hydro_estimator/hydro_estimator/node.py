@@ -13,7 +13,10 @@ sample's time.
   complete is filtered with its missing channels as NaN (a partial update).
 
 Samples older than the last filtered one, duplicates and non-finite channels never
-reach the filter's state (NaN channels are left out of the update and counted). When
+reach the filter's state (NaN channels are left out of the update and counted). Nor do
+commands with a stamp the filter cannot use: older than the last filtered sample or
+than the newest command (stale), for a sample not received yet (future), or a second
+command for a stamp (the first one wins, as for the channels); they are counted. When
 the plant resends the last sample (lockstep, a message lost at start-up) the last
 estimate is published again, so the resend reaches the controller.
 """
@@ -77,9 +80,12 @@ class EstimatorNode(Node):
         self.commands: dict[int, Any] = {}  # lockstep: stamp -> command
         self.latest_command: Any = np.zeros(2) if self.mode == "pump" else 0.0
         self.last_ns: int | None = None  # stamp of the last filtered sample
+        self.newest_sample_ns: int | None = None  # newest stamp of any channel received
+        self.newest_command_ns: int | None = None  # newest command stamp accepted
         self.last_output: tuple[Any, Any, Any] | None = None
         self.counts = {"samples": 0, "stale_samples": 0, "duplicate_channels": 0,
-                       "incomplete_samples": 0, "invalid_commands": 0, "dropped_pending": 0}
+                       "incomplete_samples": 0, "invalid_commands": 0, "dropped_pending": 0,
+                       "stale_commands": 0, "future_commands": 0, "duplicate_commands": 0}
 
         self.pub_est = self.create_publisher(JointState, hi.ESTIMATE, hi.DATA_QOS)
         self.pub_pa = self.create_publisher(FluidPressure, hi.ESTIMATE_PRESSURE_A, hi.DATA_QOS)
@@ -109,6 +115,8 @@ class EstimatorNode(Node):
             else:
                 self.counts["stale_samples"] += 1
             return
+        if self.newest_sample_ns is None or ns > self.newest_sample_ns:
+            self.newest_sample_ns = ns
         row = self.pending.get(ns)
         if row is None:
             if len(self.pending) >= self.max_pending:
@@ -133,6 +141,19 @@ class EstimatorNode(Node):
         if not ok:  # a command the drive cannot execute is not a model input
             self.counts["invalid_commands"] += 1
             return
+        # a controller computes the command of a sample from that sample's estimate:
+        # its stamp is a sample received, newer than the previous command's
+        if self.newest_sample_ns is None or ns > self.newest_sample_ns:
+            self.counts["future_commands"] += 1
+            return
+        newest = self.newest_command_ns
+        if newest is not None and ns <= newest:
+            self.counts["duplicate_commands" if ns == newest else "stale_commands"] += 1
+            return
+        if self.last_ns is not None and ns < self.last_ns:
+            self.counts["stale_commands"] += 1
+            return
+        self.newest_command_ns = ns
         self.latest_command = command
         if self.lockstep:
             self.commands[ns] = command

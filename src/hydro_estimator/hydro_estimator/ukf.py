@@ -37,7 +37,6 @@ from hydro_estimator.common import (
     Estimate,
     EstimatorConfig,
     FilterHealth,
-    H,
     repair_covariance,
 )
 from hydro_plant.model import N_STATES, make_workspace, model_coefficients, rig_step

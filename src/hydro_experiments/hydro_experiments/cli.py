@@ -15,7 +15,8 @@ from collections.abc import Sequence
 
 from hydro_plant.errors import HydroError
 
-COMMANDS = ("bag", "bench", "daq", "design", "launch", "params", "simulate", "topic")
+COMMANDS = ("analyze", "bag", "bench", "daq", "design", "experiment", "faults", "launch",
+            "params", "simulate", "topic")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -43,6 +44,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``hydro``."""
+    from hydro_msgs_py.node_support import use_fastdds_profile
+
+    use_fastdds_profile()  # for the commands that start rclpy (topic, daq) and their children
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -10,7 +10,8 @@ supervisor's state, the trip and the reason of a refused transition are (a
 
 Service calls are retried within the timeout (a Fast DDS reply can be lost while the
 server has not yet discovered the client's reply reader); a ``change_state`` whose
-reply is lost is judged by the state the node is in afterwards.
+reply is lost, or whose retry is refused because the first try (a slow configure on a
+busy machine) already got there, is judged by the state the node is in afterwards.
 """
 
 from __future__ import annotations
@@ -164,11 +165,16 @@ class DaqClient:
                                  f"(is the daq node running, in ROS_DOMAIN_ID="
                                  f"{os.environ.get('ROS_DOMAIN_ID', '0')} on this host?)")
         before = self.transition_count()
+        start_state = self.state()
         # by id only: a transition the state does not have is then answered by the node
         # (with its reason in the diagnostics), not refused silently by the label look-up
         request = self._ChangeState.Request(transition=Transition(id=TRANSITIONS[label]))
         reply = self._call(self._change, request, self.timeout)
         if reply is None:  # the reply may be lost: the state tells
+            ok = self.state() == GOALS[label]
+        elif not reply.success and start_state != GOALS[label]:
+            # a slow transition (configure on a busy machine) outlasts the first try; the
+            # retry is refused in the state the first one reached: the state tells
             ok = self.state() == GOALS[label]
         else:
             ok = bool(reply.success)

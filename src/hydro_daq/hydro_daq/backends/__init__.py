@@ -8,10 +8,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from hydro_plant.errors import ParameterError
-
 from hydro_daq.backends.base import DaqBackend, Sample
 from hydro_daq.channels import ChannelMap
+from hydro_plant.errors import ParameterError
 
 __all__ = ["BACKENDS", "DaqBackend", "Sample", "make_backend"]
 

@@ -30,9 +30,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
 import numpy as np
-from hydro_plant.errors import ParameterError
-from hydro_plant.params import RigParams
-from hydro_plant.plant import Plant
 
 from hydro_daq.backends.base import DaqBackend, Sample
 from hydro_daq.calibration import (
@@ -44,6 +41,9 @@ from hydro_daq.calibration import (
 )
 from hydro_daq.channels import ChannelMap
 from hydro_daq.errors import DaqError
+from hydro_plant.errors import ParameterError
+from hydro_plant.params import RigParams
+from hydro_plant.plant import Plant
 
 __all__ = ["Transducer", "SimBackend", "FAULTS", "default_transducers"]
 
