@@ -15,7 +15,11 @@ Every figure is measured in one run next to its baseline:
   (baseline: rclpy's SingleThreadedExecutor);
 * **realtime loop** of both drives: latency from a sample's stamp to the arrival of
   its command (p50, p99, max [us]), missed 1 ms deadlines (ratio, longest run of misses)
-  over 30 s (5 s with ``quick``), events executor (baseline: single-threaded).
+  over 30 s (5 s with ``quick``), events executor (baseline: single-threaded);
+* **memory** of a long lockstep run with the recorder (pump, 60 s of samples; 10 s with
+  ``quick``): every node's resident set size, sampled once a second, from a quarter of
+  the run to its end (growth [MiB] per node; the bag's size for comparison). Not part of
+  the default run (``--only memory``).
 
 :func:`run` returns one dict with the keys of ``hydro bench --json`` (the worst of the
 two drives for the realtime figures) and ``detail`` with everything else.
@@ -193,6 +197,59 @@ def realtime(*, duration: float, workdir: Path) -> dict[str, Any]:
     return out
 
 
+def _node_name(proc: Any) -> str:
+    """The node (or module) a child process runs, from its command line."""
+    cmd = proc.cmdline()
+    for i, arg in enumerate(cmd):
+        if arg.startswith("__node:="):
+            return arg.split(":=", 1)[1]
+    return Path(cmd[0]).name if cmd else str(proc.pid)
+
+
+def memory(*, duration: float, workdir: Path, period_s: float = 1.0) -> dict[str, Any]:
+    """RSS of every node of a lockstep run with the recorder, a quarter in and at the end."""
+    import threading
+
+    import psutil
+
+    config = run_config(mode="pump", reference="chirp", duration=duration)
+    bag = workdir / "memory_bag"
+    result: dict[str, Any] = {}
+    thread = threading.Thread(target=lambda: result.update(run=launch(
+        config, clock="lockstep", record=bag, workdir=workdir / "memory")), daemon=True)
+    me = psutil.Process()
+    samples: list[tuple[float, dict[str, float]]] = []
+    t0 = time.monotonic()
+    thread.start()
+    while thread.is_alive():
+        rss: dict[str, float] = {}
+        for child in me.children(recursive=True):
+            try:
+                rss[_node_name(child)] = child.memory_info().rss / 2 ** 20
+            except (psutil.NoSuchProcess, psutil.AccessDenied):
+                continue
+        if rss:
+            samples.append((time.monotonic() - t0, rss))
+        thread.join(timeout=period_s)
+    run = result.get("run")
+    out: dict[str, Any] = {"memory_run_ok": bool(run is not None and run.ok),
+                           "memory_duration_s": duration}
+    most = max((len(r) for _, r in samples), default=0)
+    full = [(t, r) for t, r in samples if len(r) == most]  # every node up
+    if len(full) >= 4:
+        start = full[len(full) // 4]
+        end = full[-1]
+        out["memory_wall_s"] = end[0] - start[0]
+        out["memory_rss_mib"] = {n: [round(start[1][n], 1), round(end[1][n], 1)]
+                                 for n in end[1] if n in start[1]}
+        growth = {n: end[1][n] - start[1][n] for n in end[1] if n in start[1]}
+        out["memory_growth_mib"] = {n: round(g, 2) for n, g in growth.items()}
+        out["memory_max_growth_mib"] = max(growth.values()) if growth else math.nan
+    if bag.exists():
+        out["memory_bag_mib"] = sum(f.stat().st_size for f in bag.iterdir()) / 2 ** 20
+    return out
+
+
 def run(*, quick: bool = False, sections: tuple[str, ...] = ("micro", "offline", "lockstep",
                                                               "realtime"),
         workdir: str | Path | None = None, progress: Callable[[str], None] | None = None
@@ -214,6 +271,9 @@ def run(*, quick: bool = False, sections: tuple[str, ...] = ("micro", "offline",
     if "realtime" in sections:
         say("realtime latency")
         detail.update(realtime(duration=5.0 if quick else 30.0, workdir=work))
+    if "memory" in sections:
+        say("memory of a long lockstep run with the recorder")
+        detail.update(memory(duration=10.0 if quick else 60.0, workdir=work))
     result = {k: float(detail.get(k, math.nan)) for k in KEYS}
     result["detail"] = detail
     return result

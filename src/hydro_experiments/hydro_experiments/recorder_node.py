@@ -6,13 +6,13 @@ What ``ros2 bag record`` does, for machines with only pip-installed ROS, on top 
 * **Subscriptions at start.** Every topic of ``topics`` (default: every /hydro topic of
   the run and ``/diagnostics``, :func:`hydro_msgs_py.interface.topics_for_mode`) is
   subscribed in the constructor, with ``raw=True`` (no deserialisation) and the
-  interface's QoS (``DATA_QOS``: reliable, keep_last 1000; ``DIAGNOSTICS_QOS``,
+  interface's QoS (``DATA_QOS``: reliable, transient-local, keep_last 5000; ``DIAGNOSTICS_QOS``,
   ``CLOCK_QOS``), before the node spins. The plant waits for ``expected_subscribers``
   subscribers of ``/hydro/rod/position`` before its first sample; the recorder is one
   of them, so it never misses the start of a run.
 * **Discovery.** With ``discover`` (default) the graph is checked every 0.5 s and any
   other ``/hydro/...`` topic that appears is subscribed too (reliable or best effort and
-  volatile or transient-local as its publishers offer, depth 1000). Topics given in
+  volatile or transient-local as its publishers offer, depth 5000). Topics given in
   ``topics`` whose type is not in :data:`~hydro_msgs_py.interface.TOPIC_TYPES` are
   subscribed as soon as the graph shows their type.
 * **Connections and offered QoS.** A topic is registered in the bag (one connection per
@@ -320,7 +320,8 @@ class RecorderNode(Node):
             types = graph.get(topic)
             if types:
                 self._pending.remove(topic)
-                self._subscribe(topic, types[0], matching_qos(self, topic, depth=1000))
+                self._subscribe(topic, types[0],
+                                matching_qos(self, topic, depth=hi.HISTORY_DEPTH))
         if self.discover:
             for topic, types in graph.items():
                 if (topic.startswith(_DISCOVER_PREFIX) and topic not in self._subs
@@ -329,7 +330,7 @@ class RecorderNode(Node):
                         self.get_logger().warning(f"{topic} has several types {types}; "
                                                   f"recording {types[0]}")
                     if self._subscribe(topic, types[0],
-                                       matching_qos(self, topic, depth=1000)):
+                                       matching_qos(self, topic, depth=hi.HISTORY_DEPTH)):
                         self.get_logger().info(f"discovered {topic} [{types[0]}]")
         for topic in self._subs:
             if topic not in self._registered and self.count_publishers(topic) > 0:

@@ -71,7 +71,7 @@ __all__ = [
     "CLOCK", "ROD_POSITION", "PRESSURE_A", "PRESSURE_B", "PRESSURE_SUPPLY", "PUMP_SPEED",
     "SPOOL_POSITION", "PUMP_COMMAND", "SPOOL_COMMAND", "REFERENCE", "ESTIMATE",
     "ESTIMATE_PRESSURE_A", "ESTIMATE_PRESSURE_B", "SIM_STATE", "DAQ_OUTPUTS", "DIAGNOSTICS",
-    "CLOCK_PERIOD_NS", "REFERENCE_LEAD_NS", "DATA_QOS", "INPUT_QOS", "SUBSCRIBE_QOS", "LATEST_QOS", "CLOCK_QOS", "DIAGNOSTICS_QOS", "input_qos", "FRAME_ID", "SAMPLE_PERIOD_NS",
+    "CLOCK_PERIOD_NS", "REFERENCE_LEAD_NS", "HISTORY_DEPTH", "DATA_QOS", "INPUT_QOS", "SUBSCRIBE_QOS", "LATEST_QOS", "CLOCK_QOS", "DIAGNOSTICS_QOS", "input_qos", "FRAME_ID", "SAMPLE_PERIOD_NS",
     "TOPIC_TYPES", "topics_for_mode", "measurement_topics", "command_topic",
     "stamp_ns", "to_stamp", "Messages", "diagnostics", "OK", "WARN", "ERROR",
 ]
@@ -105,10 +105,12 @@ CLOCK_PERIOD_NS = 10_000_000  # lockstep /clock every 10 ms of sim time
 REFERENCE_LEAD_NS = 200_000_000  # lockstep: references published this far ahead
 
 # Control data: reliable (lockstep must not lose a sample), a history deep enough for a
-# recorder to fall behind by 1 s without losing data, and kept for late joiners
-# (transient local): a recorder whose subscription is matched a moment after the run
-# started still receives the first samples.
-DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+# recorder to fall behind by 5 s without losing data, and kept for late joiners
+# (transient local): a recorder whose subscription with a publisher is matched seconds
+# after the run started (discovery on a busy 2-core machine took 1.4 s; 1000 samples
+# were not enough) still receives the first samples.
+HISTORY_DEPTH = 5000  # samples: 5 s at 1 kHz
+DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=HISTORY_DEPTH,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # A control node's lockstep inputs: every sample, including those published before its

@@ -7,7 +7,8 @@ import json
 import math
 import sys
 
-SECTIONS = ("micro", "offline", "lockstep", "realtime")
+SECTIONS = ("micro", "offline", "lockstep", "realtime", "memory")
+DEFAULT_SECTIONS = SECTIONS[:4]  # memory takes minutes: --only memory
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -80,6 +81,14 @@ def table(result: dict) -> str:
                     f"max {_fmt(d[f'realtime_latency_max_us_{m}{suffix}'])}  missed "
                     f"{100 * d[f'realtime_missed_ratio_{m}{suffix}']:.2f} %  longest run of "
                     f"misses {d[f'realtime_max_consecutive_misses_{m}{suffix}']}")
+    if "memory_duration_s" in d:
+        rows.append(f"memory, lockstep pump run with the recorder, {d['memory_duration_s']:g} s "
+                    f"of samples [MiB RSS, a quarter in -> end]")
+        for name, (a, b) in sorted(d.get("memory_rss_mib", {}).items()):
+            rows.append(f"  {name:<34} {a:>8.1f} -> {b:>8.1f}   "
+                        f"({d['memory_growth_mib'][name]:+.2f})")
+        if "memory_bag_mib" in d:
+            rows.append(f"  bag written: {d['memory_bag_mib']:.1f} MiB")
     return "\n".join(rows)
 
 
@@ -87,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
     from hydro_experiments.bench import run as bench
     from hydro_plant.errors import ParameterError
 
-    sections = tuple(SECTIONS)
+    sections = tuple(DEFAULT_SECTIONS)
     if args.only:
         sections = tuple(s.strip() for s in args.only.split(","))
         bad = [s for s in sections if s not in SECTIONS]
