@@ -200,7 +200,7 @@ def realtime(*, duration: float, workdir: Path) -> dict[str, Any]:
 def _node_name(proc: Any) -> str:
     """The node (or module) a child process runs, from its command line."""
     cmd = proc.cmdline()
-    for i, arg in enumerate(cmd):
+    for arg in cmd:
         if arg.startswith("__node:="):
             return arg.split(":=", 1)[1]
     return Path(cmd[0]).name if cmd else str(proc.pid)

@@ -111,11 +111,13 @@ import numpy as np
 
 from hydro_experiments.domains import DomainLease, lease_domain, local_env
 from hydro_experiments.launch import (
+    STOP_TIMEOUT,
     Graph,
     LaunchResult,
     NodeSpec,
     graph_nodes,
     launch,
+    stop_processes,
     write_params,
 )
 from hydro_experiments.runconfig import RunConfig, run_config
@@ -133,7 +135,6 @@ SLACK_MS = 10.0  # thread wake-up and one sample on a busy 2-core machine
 LOCKSTEP_TRIP_S = 2.0  # daq_node's default lockstep_trip_timeout
 PUMP_V_PER_REV_S = 1.0 / 5.0  # 300 rpm/V: 5 rev/s per volt
 PUMP_RATE_V_PER_SAMPLE = 5000.0 * 1e-3 * PUMP_V_PER_REV_S  # 5000 rev/s^2 for 1 ms
-STOP_TIMEOUT = 10.0  # [s] after SIGINT, before SIGKILL
 
 
 class FaultsError(HydroError):
@@ -343,19 +344,7 @@ class Context:
         :data:`STOP_TIMEOUT`; release the extra domains."""
         for graph in reversed(self._graphs):
             stop_graph(graph)
-        for proc in self._procs:
-            if proc.poll() is None:
-                try:
-                    proc.send_signal(signal.SIGINT)
-                except ProcessLookupError:
-                    pass
-        deadline = time.monotonic() + STOP_TIMEOUT
-        for proc in self._procs:
-            try:
-                proc.wait(timeout=max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(timeout=5)
+        stop_processes(self._procs, timeout=STOP_TIMEOUT)
         for lease in self._leases:
             lease.release()
 
@@ -945,7 +934,13 @@ def stale_stamps(ctx: Context, c: Checks) -> str:
 # ------------------------------------------------------------------ 6: command flood
 FLOOD_RATE_HZ = 10_000.0
 FLOOD_SECONDS = 3.0
-FLOOD_STALE_MS = 500.0  # wrong stamps: older than the (100 ms) largest command age
+FLOOD_STALE_MS = 500.0  # wrong stamps: older than the largest command age below
+# The bridge's watchdog time and largest command age in this scenario: the stand-in
+# flooder, publishing 10 kHz from Python on a 2-core machine shared with the bridge,
+# stalls its own sample subscription for up to ~100 ms now and then (its commands then
+# carry an old stamp and the 100 ms of the other realtime scenarios tripped
+# command_stale); the flood's own checks do not depend on it.
+FLOOD_WATCHDOG_S = 0.3
 MEMORY_GROWTH_KIB = 1024
 FLOOD_LAG_GROWTH_MS = 20.0
 
@@ -971,11 +966,11 @@ def _loop_timing(outputs: Sequence[tuple[int, Any, Any, int]]) -> tuple[float, f
           "drives' span after reference steps) on the realtime bridge, after 2 s at 1 kHz: "
           "outputs within +-10 V and 1 V per sample (both limits acting), the loop at 1 kHz "
           "(+-5 %, as without the flood), the bridge's memory flat (< 1 MiB over the last 2 s), "
-          "no trip; then flood commands with wrong (500 ms old) stamps: rejected "
-          "(command_stale trip), outputs safe")
+          "no trip (watchdog 300 ms); then flood commands with wrong (500 ms old) stamps: "
+          "rejected (command_stale trip), outputs safe")
 def command_flood(ctx: Context, c: Checks) -> str:
     graph = ctx.graph(_pump_config(), clock="realtime", nodes=("daq",),
-                      daq={"watchdog_timeout": REALTIME_WATCHDOG_S})
+                      daq={"watchdog_timeout": FLOOD_WATCHDOG_S})
     flooder = _standin(ctx, "flooder", "--mode", "pump", "--clock", "realtime", "--law",
                        "flood", "--wait-signal", "--rate", str(FLOOD_RATE_HZ), "--stale-ms",
                        str(FLOOD_STALE_MS))

@@ -156,6 +156,23 @@ def write_params(nodes: list[NodeSpec], path: Path) -> Path:
     return path
 
 
+def stop_processes(procs: list[subprocess.Popen], *, timeout: float = STOP_TIMEOUT) -> None:
+    """SIGINT to every running process, wait up to ``timeout`` in all, SIGKILL the rest."""
+    for p in procs:
+        if p.poll() is None:
+            try:
+                p.send_signal(signal.SIGINT)
+            except ProcessLookupError:
+                pass
+    deadline = time.monotonic() + timeout
+    for p in procs:
+        try:
+            p.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(timeout=5)
+
+
 class Graph:
     """The running processes of one launch (context manager: always stopped).
 
@@ -191,20 +208,8 @@ class Graph:
 
     def stop(self, names: list[str] | None = None, *, timeout: float = STOP_TIMEOUT) -> None:
         """SIGINT, wait, SIGKILL what is left (of ``names``, default all)."""
-        targets = [self.procs[n] for n in (names or list(self.procs)) if n in self.procs]
-        for p in targets:
-            if p.poll() is None:
-                try:
-                    p.send_signal(signal.SIGINT)
-                except ProcessLookupError:
-                    pass
-        deadline = time.monotonic() + timeout
-        for p in targets:
-            try:
-                p.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=5)
+        stop_processes([self.procs[n] for n in (names or list(self.procs)) if n in self.procs],
+                       timeout=timeout)
 
     def kill_all(self) -> None:
         for p in self.procs.values():

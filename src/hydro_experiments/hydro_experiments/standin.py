@@ -16,11 +16,13 @@ subscription (``/hydro/rod/position``), rclpy's EventsExecutor::
 * ``flood``: answers every sample with a command, and publishes more in between, at
   ``--rate`` [Hz] in all (10x the loop rate by default), each stamped with the newest
   sample received: the proportional law
-  (``--gain``, default 3) on that sample's measured position against a square-wave
+  (``--gain``, default 1.5) on that sample's measured position against a square-wave
   reference (``--reference`` +- :data:`FLOOD_STEP_MM`, 1 Hz), *not* saturated at the
   drives' span but only at the valid command range (+-64 rev/s, +-9.9 V), so that the
   bridge's magnitude clip (+-50 rev/s = 10 V) and rate limit both act after each step
-  while the rod stays inside the stroke. Every command of a sample differs a little.
+  while the rod stays inside the stroke (1.5 x 40 mm = 60 rev/s after a step; the
+  loop's crossover, 23 rad/s, keeps its phase margin through the ~100 ms stalls of
+  a busy machine, where gain 3 went unstable into the soft limits). Every command of a sample differs a little.
   With ``--wait-signal`` only the per-sample answers go out until SIGUSR2 (a baseline).
   After SIGUSR1 every command is stamped ``--stale-ms`` (100 ms) earlier:
   wrong stamps. At exit (SIGINT/SIGTERM) it prints one JSON line: commands published,
@@ -42,7 +44,7 @@ from typing import Any
 
 __all__ = ["main", "FLOOD_STEP_MM", "FLOOD_MAX_REV_S", "FLOOD_MAX_V"]
 
-FLOOD_STEP_MM = 15.0
+FLOOD_STEP_MM = 20.0
 """The flood's reference: +- this around ``--reference``, a 1 Hz square wave [mm]."""
 FLOOD_MAX_REV_S = 64.0
 """The flood's pump commands stay inside the valid range (65 rev/s) [rev/s]."""
@@ -60,7 +62,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--reference", type=float, default=0.05, metavar="M",
                    help="proportional: constant position reference [m] (default 0.05)")
     p.add_argument("--gain", type=float, default=None,
-                   help="proportional law gain [rev/(s mm)] or [V/mm] (default 1; flood 3)")
+                   help="proportional law gain [rev/(s mm)] or [V/mm] (default 1; flood 1.5)")
     p.add_argument("--params", metavar="FILE", help="rig parameter file (default: defaults)")
     p.add_argument("--rate", type=float, default=10_000.0, metavar="HZ",
                    help="flood: commands per second (default 10000)")
@@ -92,7 +94,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     msgs = hi.Messages()
     pub = node.create_publisher(JointState, hi.command_topic(args.mode), hi.DATA_QOS)
     newest: list[Any] = [None, 50.0]  # stamp [ns], measured position [mm]
-    gain = args.gain if args.gain is not None else (3.0 if args.law == "flood" else 1.0)
+    gain = args.gain if args.gain is not None else (1.5 if args.law == "flood" else 1.0)
     stats: dict[str, Any] = {"published": 0, "valid": 0, "stale": 0}
 
     if args.law == "proportional":

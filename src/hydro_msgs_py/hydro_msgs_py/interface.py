@@ -124,9 +124,12 @@ SUBSCRIBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                            reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.VOLATILE)
 # Realtime control inputs: the newest sample wins; a node that falls behind skips
-# samples instead of working through a growing queue (latency must stay bounded).
+# samples instead of working through a growing queue (latency must stay bounded), and a
+# lost sample is skipped, not repaired: a reliable reader delivers in order, so one lost
+# message held every later one back until its repair (heartbeats, 50 ms and more on a
+# busy machine; the bridge saw 300 ms without a command under a 10 kHz flood).
 LATEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                        reliability=ReliabilityPolicy.RELIABLE,
+                        reliability=ReliabilityPolicy.BEST_EFFORT,
                         durability=DurabilityPolicy.VOLATILE)
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                        reliability=ReliabilityPolicy.RELIABLE,

@@ -20,7 +20,6 @@ advances its plant (or writes its outputs) with a command, and ``finish()`` ends
 
 from __future__ import annotations
 
-import sys
 import threading
 import time
 from collections.abc import Callable
@@ -219,9 +218,6 @@ class SampleLoop:
         ``t0 + k * 1 ms`` on the sample clock's grid.
         """
         set_timer_slack_ns(10_000)
-        # this thread shares the GIL with the executor's: at the default 5 ms switch
-        # interval a busy callback thread would hold it past this loop's deadline
-        sys.setswitchinterval(1e-4)
         self.t0 = (time.time_ns() // PERIOD_NS + int(delay_s * 1000)) * PERIOD_NS
         self.state = "running"
         self.running_since = time.monotonic() + delay_s
