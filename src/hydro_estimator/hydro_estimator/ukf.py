@@ -138,6 +138,8 @@ def _hx(x: Array) -> Array:
 class _ValveFilterBase(UnscentedKalmanFilter):
     """Model, tuning and the per-sample step shared by the batched and per-point UKFs."""
 
+    UT: Any = None  # the unscented transform hook (None: filterpy's own)
+
     def __init__(self, params: RigParams, config: EstimatorConfig | None = None, *,
                  points: JulierSigmaPoints | None = None) -> None:
         config = config or EstimatorConfig()
@@ -195,18 +197,20 @@ class _ValveFilterBase(UnscentedKalmanFilter):
                 return Estimate(x=np.nan, v=np.nan, p_a=np.nan, p_b=np.nan, p_load=np.nan)
             self.initialise(z)
             return self.estimate()
+        ut = self.UT  # filterpy's predict/update take the UT hook per call only
         try:
-            self.predict(u=float(spool_command))
+            self.predict(UT=ut, u=float(spool_command))
         except np.linalg.LinAlgError:  # P lost positive definiteness: repair, predict again
             self._check(force=True)
-            self.predict(u=float(spool_command))
+            self.predict(UT=ut, u=float(spool_command))
         valid = np.isfinite(z)
         if valid.all():
-            self.update(z)
+            self.update(z, UT=ut)
         elif valid.any():
             health.partial_updates += 1
             rows = MEASURED[valid]
-            self.update(z[valid], R=self.R[np.ix_(valid, valid)], hx=lambda x: x[rows])
+            self.update(z[valid], R=self.R[np.ix_(valid, valid)], UT=ut,
+                        hx=lambda x: x[rows])
         else:
             health.skipped_updates += 1
         self._check()
