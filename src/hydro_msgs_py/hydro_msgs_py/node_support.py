@@ -325,9 +325,12 @@ def _flush(node: Any, timeout_s: float) -> None:
         if left <= 0:
             return
         try:
-            pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+            acked = pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
         except Exception:  # noqa: BLE001 - the context may already be gone
             return
+        if not acked:  # a subscriber (a recorder) may miss this topic's last samples
+            node.get_logger().warning(f"exit: {pub.topic_name}: not every sample was "
+                                      f"acknowledged within {timeout_s:g} s")
 
 
 def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, *,
