@@ -27,6 +27,7 @@ import pytest
 
 from hydro_experiments.bag import bag_info, check_stamps, read_arrays
 from hydro_experiments.cli import main as hydro
+from hydro_experiments.launch import stop_processes
 from hydro_msgs_py import interface as hi
 
 pytestmark = pytest.mark.graph
@@ -92,15 +93,7 @@ def spawn(tmp_path: Path, ros_domain: int) -> Iterator[Callable[..., subprocess.
     try:
         yield start
     finally:
-        for proc in procs:
-            if proc.poll() is None:
-                os.kill(proc.pid, signal.SIGINT)
-        for proc in procs:
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                os.kill(proc.pid, signal.SIGKILL)
-                proc.wait(timeout=10)
+        stop_processes(procs, timeout=10.0)
 
 
 def _publisher(spawn: Callable[..., subprocess.Popen[bytes]], tmp_path: Path, n: int,

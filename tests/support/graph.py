@@ -3,16 +3,16 @@
 from __future__ import annotations
 
 import os
-import signal
 import socket
 import struct
 import subprocess
 import sys
 import threading
-import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+from hydro_experiments.launch import stop_processes
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -34,16 +34,7 @@ def processes(*commands: list[str], env: dict[str, str] | None = None
                                           start_new_session=True))
         yield procs
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + 10
-        for p in procs:
-            try:
-                p.wait(timeout=max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=5)
+        stop_processes(procs, timeout=10.0)
 
 
 def run_node_expecting_exit(module: str, *ros_args: str, timeout: float = 60.0

@@ -108,7 +108,6 @@ refused: the lifecycle service only answers true or false).
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import threading
@@ -132,7 +131,14 @@ from hydro_daq.safety import Reason, State, default_safety_config
 from hydro_daq.signals import AI, SIGNALS, engineering_key
 from hydro_msgs_py import interface as hi
 from hydro_msgs_py.errors import HydroError, ParameterError
-from hydro_msgs_py.node_support import COMMON, declare, request_stop, run_node, spec
+from hydro_msgs_py.node_support import (
+    COMMON,
+    declare,
+    request_stop,
+    run_node,
+    spec,
+    write_stats_file,
+)
 from hydro_msgs_py.sample_source import MeasurementPublisher, SampleLoop, set_timer_slack_ns
 from hydro_plant.params import load_params
 
@@ -952,9 +958,7 @@ class DaqNode(LifecycleNode):
         request_stop()
 
     def write_stats(self) -> None:
-        if self.stats_file:
-            with open(self.stats_file, "w", encoding="utf-8") as f:
-                json.dump(self.stats(), f, indent=1)
+        write_stats_file(self.stats_file, self.stats())
 
     def close(self) -> None:
         """Process exit (end of run, Ctrl-C, SIGTERM): safe values, then released."""

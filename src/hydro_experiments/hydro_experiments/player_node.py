@@ -52,7 +52,6 @@ installed.
 from __future__ import annotations
 
 import gc
-import json
 import threading
 import time
 from dataclasses import dataclass, field
@@ -70,7 +69,15 @@ from hydro_experiments.bag import BagError, BagReader
 from hydro_experiments.recorder_node import StringListSpec, message_class
 from hydro_msgs_py import interface as hi
 from hydro_msgs_py.errors import ParameterError
-from hydro_msgs_py.node_support import COMMON, ParamSpec, declare, request_stop, run_node, spec
+from hydro_msgs_py.node_support import (
+    COMMON,
+    ParamSpec,
+    declare,
+    request_stop,
+    run_node,
+    spec,
+    write_stats_file,
+)
 
 __all__ = ["SPECS", "BATCH_NS", "Schedule", "load_schedule", "PlayerNode", "main"]
 
@@ -450,9 +457,7 @@ class PlayerNode(Node):
         return out
 
     def write_stats(self) -> None:
-        if self.stats_file:
-            with open(self.stats_file, "w", encoding="utf-8") as f:
-                json.dump(self.stats(), f, indent=1)
+        write_stats_file(self.stats_file, self.stats())
 
     def close(self) -> None:
         """Stop the playback thread and write ``stats_file``."""

@@ -64,7 +64,15 @@ from rosbags.interfaces import Qos
 from hydro_experiments.bag import BagError, BagWriter, qos_profile
 from hydro_msgs_py import interface as hi
 from hydro_msgs_py.errors import ParameterError
-from hydro_msgs_py.node_support import COMMON, ParamSpec, declare, request_stop, run_node, spec
+from hydro_msgs_py.node_support import (
+    COMMON,
+    ParamSpec,
+    declare,
+    request_stop,
+    run_node,
+    spec,
+    write_stats_file,
+)
 
 __all__ = ["SPECS", "DISCOVERY_PERIOD_S", "StringListSpec", "RecorderNode", "message_class",
            "offered_qos", "matching_qos", "main"]
@@ -420,9 +428,7 @@ class RecorderNode(Node):
         if self.error is None:
             self._say(f"closed {self.bag_path}: {self.writer.messages_written} messages "
                       f"({drained} taken at close)")
-        if self.stats_file:
-            with open(self.stats_file, "w", encoding="utf-8") as f:
-                json.dump(self.stats(), f, indent=1)
+        write_stats_file(self.stats_file, self.stats())
 
 
 def main(args: list[str] | None = None) -> int:

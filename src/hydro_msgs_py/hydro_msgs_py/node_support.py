@@ -13,6 +13,7 @@ status (2 for a bad parameter, also for a ROS ``--params-file`` rcl cannot parse
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import re
@@ -42,7 +43,7 @@ from hydro_msgs_py.errors import HydroError, ParameterError
 
 __all__ = ["ParamSpec", "COMMON", "declare", "run_node", "make_executor", "spec",
            "check_params_file", "ros_params_file_problem", "request_stop",
-           "use_fastdds_profile", "FASTDDS_PROFILE"]
+           "use_fastdds_profile", "FASTDDS_PROFILE", "write_stats_file"]
 
 IGNORED = ("use_sim_time", "start_type_description_service")
 FASTDDS_PROFILE = Path(__file__).with_name("config") / "fastdds_profile.xml"
@@ -314,6 +315,13 @@ def _on_signal(signum: int, _frame: Any) -> None:
     if _STOP.is_set():  # a second Ctrl-C: do not wait any longer
         raise KeyboardInterrupt
     _STOP.set()
+
+
+def write_stats_file(path: str, stats: dict[str, Any]) -> None:
+    """A node's end-of-run statistics as JSON (its ``stats_file`` parameter; "" = none)."""
+    if path:
+        with open(path, "w", encoding="utf-8") as f:
+            json.dump(stats, f, indent=1)
 
 
 def _flush(node: Any, timeout_s: float) -> None:

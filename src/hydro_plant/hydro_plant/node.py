@@ -21,7 +21,6 @@ Two clocks (parameter ``clock``), the protocol of
 
 from __future__ import annotations
 
-import json
 import math
 import threading
 import time
@@ -32,7 +31,14 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hydro_msgs_py import interface as hi
-from hydro_msgs_py.node_support import COMMON, declare, request_stop, run_node, spec
+from hydro_msgs_py.node_support import (
+    COMMON,
+    declare,
+    request_stop,
+    run_node,
+    spec,
+    write_stats_file,
+)
 from hydro_msgs_py.sample_source import MeasurementPublisher, SampleLoop
 from hydro_plant.params import load_params
 from hydro_plant.plant import Plant
@@ -168,9 +174,7 @@ class PlantNode(Node):
         request_stop()
 
     def write_stats(self) -> None:
-        if self.stats_file:
-            with open(self.stats_file, "w", encoding="utf-8") as f:
-                json.dump(self.stats(), f, indent=1)
+        write_stats_file(self.stats_file, self.stats())
 
     def close(self) -> None:
         self.loop.stop_event.set()
