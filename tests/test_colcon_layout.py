@@ -15,7 +15,7 @@ EXECUTABLES = {
     "hydro_estimator": ["estimator_node"],
     "hydro_controller": ["controller_node", "reference_node"],
     "hydro_daq": ["daq_node"],
-    "hydro_experiments": ["recorder_node", "player_node", "hydro"],
+    "hydro_experiments": ["recorder_node", "player_node", "composed_node", "hydro"],
 }
 
 

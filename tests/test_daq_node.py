@@ -55,10 +55,8 @@ def rig(tmp_path, ros_domain):
         rig_file = work / "rig.yaml"
         save_params(config.params, rig_file)
         specs = graph_nodes(config, clock=clock, source="daq-sim", record=record,
-                            rig_file=rig_file, stats_file=work / "stats.json")
+                            rig_file=rig_file, stats_file=work / "stats.json", only=nodes)
         specs[0].parameters.update({"duration": 0.0, **(daq or {})})
-        if nodes is not None:
-            specs = [s for s in specs if s.name in nodes]
         graph = Graph(specs, write_params(specs, work / "params.yaml"), work)
         graphs.append(graph)
         graph.start()

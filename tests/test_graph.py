@@ -25,17 +25,23 @@ pytestmark = pytest.mark.graph
 def _run(tmp_path, name: str, **kw):
     mode = kw.pop("mode")
     clock = kw.pop("clock", "lockstep")
+    composed = kw.pop("composed", False)
     config = run_config(mode=mode, **kw)
     result = launch(config, clock=clock, record=tmp_path / f"{name}_bag",
-                    workdir=tmp_path / f"{name}_work")
+                    workdir=tmp_path / f"{name}_work", composed=composed)
     assert result.ok, result.message
     return config, result, records_from_bag(tmp_path / f"{name}_bag")
 
 
+@pytest.mark.parametrize("composed", [False, True], ids=["separate", "composed"])
 @pytest.mark.parametrize("mode", ["pump", "valve"])
-def test_lockstep_graph_equals_the_offline_simulator(tmp_path, ros_domain, mode) -> None:
+def test_lockstep_graph_equals_the_offline_simulator(tmp_path, ros_domain, mode,
+                                                     composed) -> None:
     config, result, graph = _run(tmp_path, "run", mode=mode, reference="chirp", duration=2.0,
-                                 seed=11)
+                                 seed=11, composed=composed)
+    assert set(result.exit_codes) == ({"graph", "recorder"} if composed else
+                                      {"plant", "estimator", "controller", "reference",
+                                       "recorder"})
     offline = simulate(config)
     n = len(offline["t"])
     assert result.plant_stats["samples"] == n
@@ -56,9 +62,10 @@ def test_two_lockstep_runs_give_identical_data(tmp_path, ros_domain) -> None:
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
 
 
-def test_realtime_run_counts_latency_and_deadlines(tmp_path, ros_domain) -> None:
+@pytest.mark.parametrize("composed", [False, True], ids=["separate", "composed"])
+def test_realtime_run_counts_latency_and_deadlines(tmp_path, ros_domain, composed) -> None:
     config = run_config(mode="pump", reference="sine", duration=2.0)
-    result = launch(config, clock="realtime", workdir=tmp_path / "rt")
+    result = launch(config, clock="realtime", workdir=tmp_path / "rt", composed=composed)
     assert result.ok, result.message
     s = result.plant_stats
     assert s["samples"] == 2000
@@ -85,6 +92,25 @@ BAD = [
     ("hydro_controller.reference_node", ["-p", "amplitude:=-0.01"], "parameter 'amplitude'"),
     ("hydro_controller.reference_node", ["-p", "signal:=ramp"], "parameter 'signal'"),
 ]
+
+
+def test_composed_node_refuses_what_is_not_a_node(ros_domain) -> None:
+    from hydro_experiments.composed_node import main
+
+    assert main(["plant=hydro_plant.node", "estimator=no.such.module"]) == 2
+    assert main(["plant"]) == 2
+    assert main(["a=hydro_plant.node", "a=hydro_estimator.node"]) == 2
+
+
+def test_composed_node_stops_on_a_bad_parameter_of_one_node(tmp_path, ros_domain) -> None:
+    params = tmp_path / "params.yaml"
+    params.write_text("estimator:\n  ros__parameters:\n    substeps: 0\n", encoding="utf-8")
+    out = subprocess.run([sys.executable, "-m", "hydro_experiments.composed_node",
+                          "plant=hydro_plant.node", "estimator=hydro_estimator.node",
+                          "--ros-args", "--params-file", str(params)],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2
+    assert "parameter 'substeps' = 0" in out.stderr
 
 
 @pytest.mark.parametrize("module, args, message", BAD, ids=[f"{m}:{a[1]}" for m, a, _ in BAD])

@@ -23,6 +23,7 @@ setup(
         'console_scripts': [
             'recorder_node = hydro_experiments.recorder_node:main',
             'player_node = hydro_experiments.player_node:main',
+            'composed_node = hydro_experiments.composed_node:main',
             'hydro = hydro_experiments.cli:main'
         ],
     },

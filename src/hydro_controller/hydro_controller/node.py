@@ -27,7 +27,7 @@ from sensor_msgs.msg import JointState
 from hydro_controller.laws import LawConfig, make_law
 from hydro_msgs_py import interface as hi
 from hydro_msgs_py.errors import HydroError, ParameterError
-from hydro_msgs_py.node_support import COMMON, declare, run_node, spec
+from hydro_msgs_py.node_support import COMMON, create_spread_timer, declare, run_node, spec
 from hydro_plant.params import load_params
 
 SPECS = COMMON + (
@@ -62,8 +62,8 @@ SPECS = COMMON + (
 class ControllerNode(Node):
     """The control-law node (see the module docstring)."""
 
-    def __init__(self) -> None:
-        super().__init__("controller")
+    def __init__(self, *, cli_args: list[str] | None = None) -> None:
+        super().__init__("controller", cli_args=cli_args)
         p = declare(self, SPECS, on_change=self.on_change)
         self.p = p
         self.mode = p["mode"]
@@ -85,9 +85,11 @@ class ControllerNode(Node):
         self.pub_diag = self.create_publisher(hi.DiagnosticArray, hi.DIAGNOSTICS,
                                               hi.DIAGNOSTICS_QOS)
         qos = hi.input_qos(p["clock"])
-        self.create_subscription(JointState, hi.ESTIMATE, self.on_estimate, qos)
-        self.create_subscription(JointState, hi.REFERENCE, self.on_reference, qos)
-        self.create_timer(p["diagnostics_period"], self.publish_diagnostics)
+        # serialized (raw) inputs: no message objects on the 1 kHz path (hydro_msgs_py.cdr)
+        for topic, callback in ((hi.ESTIMATE, self.on_estimate), (hi.REFERENCE, self.on_reference)):
+            self.create_subscription(JointState, topic,
+                                     hi.dropping_malformed(callback, self.counts), qos, raw=True)
+        create_spread_timer(self, p["diagnostics_period"], self.publish_diagnostics)
         self.get_logger().info(f"{self.mode} {p['law']} law, K = {self.gains()}")
 
     # ------------------------------------------------------------------ law
@@ -125,8 +127,8 @@ class ControllerNode(Node):
         return None
 
     # ------------------------------------------------------------------ inputs
-    def on_estimate(self, msg: JointState) -> None:
-        ns = hi.stamp_ns(msg.header.stamp)
+    def on_estimate(self, msg: bytes) -> None:
+        ns = hi.message_stamp_ns(msg)
         if ns <= self.last_ns:
             if ns == self.last_ns and self.last_msg is not None:
                 self.pub_cmd.publish(self.last_msg)  # a resend: pass it on
@@ -144,8 +146,8 @@ class ControllerNode(Node):
         elif self.latest_reference is not None:
             self.compute(ns, self.latest_reference, est)
 
-    def on_reference(self, msg: JointState) -> None:
-        ns = hi.stamp_ns(msg.header.stamp)
+    def on_reference(self, msg: bytes) -> None:
+        ns = hi.message_stamp_ns(msg)
         value, unit = self.msgs.read_reference(msg)
         if (unit == "V") != self.open_loop:
             self.counts["wrong_reference_unit"] += 1

@@ -7,8 +7,13 @@ time. ``lockstep``: the signal is a known function of sample time, so on every t
 ``/clock`` (every 10 ms of sim time) the samples up to ``REFERENCE_LEAD_NS`` (200 ms)
 ahead go out — the reference is ready before the controller needs it, off the loop's
 critical path; a repeated tick (the plant resending a sample) sends the samples from
-that tick on again. ``realtime``: a 1 kHz timer on the wall clock (the controller holds
-the newest). Position amplitude and offset are in metres (SI), voltages in volts.
+that tick on again. ``realtime``: the samples pace the signal: for each rod position
+sample (stamp t_k, newer than the last) the reference of t_k goes out with that stamp,
+time counted from the first sample (the controller holds the newest). A sample
+subscription costs the executor far less than a 1 kHz ROS timer (about 90 us of
+wake-up and dispatch per tick on this machine, and it fires 0.3 ms after its period on
+the median), and the reference lands on the samples' grid. Position amplitude and
+offset are in metres (SI), voltages in volts.
 """
 
 from __future__ import annotations
@@ -56,8 +61,8 @@ def reference_from(p: dict) -> Reference:
 class ReferenceNode(Node):
     """The signal generator (see the module docstring)."""
 
-    def __init__(self) -> None:
-        super().__init__("reference")
+    def __init__(self, *, cli_args: list[str] | None = None) -> None:
+        super().__init__("reference", cli_args=cli_args)
         p = declare(self, SPECS)
         self.executor_kind = p["executor"]
         self.reference = reference_from(p)
@@ -69,7 +74,10 @@ class ReferenceNode(Node):
         if p["clock"] == "lockstep":
             self.create_subscription(Clock, hi.CLOCK, self.on_clock, hi.CLOCK_QOS)
         else:
-            self.create_timer(hi.SAMPLE_PERIOD_NS * 1e-9, self.on_timer)
+            self.counts: dict[str, int] = {}
+            self.create_subscription(JointState, hi.ROD_POSITION,
+                                     hi.dropping_malformed(self.on_sample, self.counts),
+                                     hi.LATEST_QOS, raw=True)
         self.get_logger().info(f"reference {self.reference}")
 
     def publish_at(self, ns: int, t: float) -> None:
@@ -86,9 +94,9 @@ class ReferenceNode(Node):
             self.publish_at(stamp, k * (period / NS_PER_S))  # t_k = k dt, as offline
         self.last_ns = max(self.last_ns, last)
 
-    def on_timer(self) -> None:
-        now = self.get_clock().now().nanoseconds
-        ns = now - now % hi.SAMPLE_PERIOD_NS
+    def on_sample(self, msg: bytes) -> None:
+        """Realtime: the reference of a new sample's time, with its stamp."""
+        ns = hi.message_stamp_ns(msg)
         if self.start_ns is None:
             self.start_ns = ns
         if ns <= self.last_ns:

@@ -133,6 +133,7 @@ from hydro_msgs_py import interface as hi
 from hydro_msgs_py.errors import HydroError, ParameterError
 from hydro_msgs_py.node_support import (
     COMMON,
+    create_spread_timer,
     declare,
     request_stop,
     run_node,
@@ -206,8 +207,8 @@ SPECS = COMMON + (
 class DaqNode(LifecycleNode):
     """The DAQ bridge (see the module docstring)."""
 
-    def __init__(self) -> None:
-        super().__init__("daq")
+    def __init__(self, *, cli_args: list[str] | None = None) -> None:
+        super().__init__("daq", cli_args=cli_args)
         p = declare(self, SPECS, on_change=self.on_change)
         self.p = p
         self.mode: str = p["mode"]
@@ -260,7 +261,7 @@ class DaqNode(LifecycleNode):
                                               hi.DIAGNOSTICS_QOS)
         self._guard_change_state()
         self.started = time.monotonic()
-        self.create_timer(p["diagnostics_period"], self.publish_diagnostics)
+        create_spread_timer(self, p["diagnostics_period"], self.publish_diagnostics)
         self.create_timer(0.01, self.tick)
         self.get_logger().info(f"{self.mode} DAQ bridge, {p['backend']} backend, {p['clock']} "
                                f"clock, watchdog {p['watchdog_timeout'] * 1e3:g} ms; "
@@ -389,7 +390,10 @@ class DaqNode(LifecycleNode):
                                finish=self.finish, duration_ns=0,
                                resend_ns=int(p["resend_timeout"] * 1e9))
         self.sub_cmd = self.create_subscription(JointState, hi.command_topic(self.mode),
-                                                self._on_command, hi.input_qos(p["clock"]))
+                                                hi.dropping_malformed(self._on_command,
+                                                                      self.counts),
+                                                hi.input_qos(p["clock"]),
+                                                raw=True)  # serialized: hydro_msgs_py.cdr
         # last: the card's AI task samples from open() on, and the loop must keep up
         bridge.open()  # outputs safe, enables off (raises DaqError without the driver)
         self.bridge = bridge
@@ -705,8 +709,8 @@ class DaqNode(LifecycleNode):
             self._read_error(ns, err)
         self._awaiting_since = time.monotonic_ns()
 
-    def _on_command(self, msg: JointState) -> None:
-        ns = hi.stamp_ns(msg.header.stamp)
+    def _on_command(self, msg: bytes) -> None:
+        ns = hi.message_stamp_ns(msg)
         arrived = time.monotonic_ns()
         bridge, loop = self.bridge, self.loop
         if bridge is None or loop is None:
@@ -735,16 +739,17 @@ class DaqNode(LifecycleNode):
                     self._after_cycle(expected, bridge.step(expected, self._sample,
                                                             self._units, command), command)
 
-    def _command_values(self, msg: JointState) -> tuple[dict[str, float], np.ndarray]:
+    def _command_values(self, msg: bytes) -> tuple[dict[str, float], np.ndarray]:
         """Engineering values of a command message (keys missing when the message lacks
         them: the supervisor refuses it as malformed) and SampleLoop's array."""
+        _names, position, velocity, _effort = hi.joint_arrays(msg)
         if self.mode == "pump":
-            if len(msg.velocity) < 2:
+            if len(velocity) < 2:
                 return {}, np.full(2, math.nan)
             n1, n2 = self.msgs.read_pump_speeds(msg)
             return ({"pump1_speed_command_rev_per_s": n1, "pump2_speed_command_rev_per_s": n2},
                     np.array([n1, n2]))
-        if len(msg.position) < 1:
+        if len(position) < 1:
             return {}, np.full(2, math.nan)
         u = self.msgs.read_spool(msg)
         return {"spool_command_V": u}, np.array([u, 0.0])
@@ -869,11 +874,12 @@ class DaqNode(LifecycleNode):
             self._wd_stop.wait(max(wait_ns, 100_000) * 1e-9)
 
     # ------------------------------------------------------------------ health
-    def stats(self) -> dict[str, Any]:
-        """Loop statistics (as the plant's) and the bridge's counters."""
+    def stats(self, recent: int = 0) -> dict[str, Any]:
+        """Loop statistics (as the plant's; ``recent``: latency of the newest commands
+        only) and the bridge's counters."""
         out: dict[str, Any] = {"mode": self.mode, "backend": self.p["backend"]}
         if self.loop is not None:
-            out.update(self.loop.stats())
+            out.update(self.loop.stats(recent))
         bridge = self.bridge
         out.update(self.counts)
         out["max_response_ms"] = self.max_response_ns / 1e6
@@ -898,7 +904,7 @@ class DaqNode(LifecycleNode):
             sup = bridge.supervisor
             state = sup.state.value
             faults = ", ".join(r.value for r in sup.measurement_faults)
-            values.update(self.stats())
+            values.update(self.stats(recent=1000))  # latency of the last second
             values.update({f"out_{n}_V": f"{v:.4f}" for n, v in bridge.volts.items()})
             values["enable"] = bridge.enabled
             values["outputs_safe"] = bridge.outputs_safe

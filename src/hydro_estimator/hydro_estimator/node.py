@@ -34,7 +34,7 @@ from hydro_estimator import EstimatorConfig, make_estimator
 from hydro_estimator.common import PUMP_Q, VALVE_Q
 from hydro_msgs_py import interface as hi
 from hydro_msgs_py.errors import ParameterError
-from hydro_msgs_py.node_support import COMMON, declare, run_node, spec
+from hydro_msgs_py.node_support import COMMON, create_spread_timer, declare, run_node, spec
 from hydro_plant.params import load_params
 
 SPECS = COMMON + (
@@ -57,8 +57,8 @@ ALL_CHANNELS = (1 << CHANNELS) - 1
 class EstimatorNode(Node):
     """The filter node (see the module docstring)."""
 
-    def __init__(self) -> None:
-        super().__init__("estimator")
+    def __init__(self, *, cli_args: list[str] | None = None) -> None:
+        super().__init__("estimator", cli_args=cli_args)
         p = declare(self, SPECS)
         self.mode = p["mode"]
         self.lockstep = p["clock"] == "lockstep"
@@ -94,21 +94,25 @@ class EstimatorNode(Node):
                                               hi.DIAGNOSTICS_QOS)
         read = self.msgs
         qos = hi.input_qos(p["clock"])
-        self.create_subscription(JointState, hi.ROD_POSITION,
-                                 lambda m: self.on_channel(m, 0, read.read_rod_position(m)), qos)
-        self.create_subscription(FluidPressure, hi.PRESSURE_A,
-                                 lambda m: self.on_channel(m, 1, read.read_pressure(m)), qos)
-        self.create_subscription(FluidPressure, hi.PRESSURE_B,
-                                 lambda m: self.on_channel(m, 2, read.read_pressure(m)), qos)
-        self.create_subscription(JointState, hi.command_topic(self.mode), self.on_command, qos)
-        self.create_timer(p["diagnostics_period"], self.publish_diagnostics)
+        # serialized (raw) inputs: no message objects on the 1 kHz path (hydro_msgs_py.cdr)
+        inputs = ((JointState, hi.ROD_POSITION, lambda m: self.on_channel(
+                       m, 0, read.read_rod_position(m))),
+                  (FluidPressure, hi.PRESSURE_A, lambda m: self.on_channel(
+                      m, 1, read.read_pressure(m))),
+                  (FluidPressure, hi.PRESSURE_B, lambda m: self.on_channel(
+                      m, 2, read.read_pressure(m))),
+                  (JointState, hi.command_topic(self.mode), self.on_command))
+        for msg_type, topic, callback in inputs:
+            self.create_subscription(msg_type, topic, hi.dropping_malformed(callback, self.counts),
+                                     qos, raw=True)
+        create_spread_timer(self, p["diagnostics_period"], self.publish_diagnostics)
         kind = "Kalman filter" if self.mode == "pump" else "unscented Kalman filter"
         self.get_logger().info(f"{self.mode} {kind}, Q diag "
                                f"{list(p['q_diagonal']) or list(PUMP_Q if self.mode == 'pump' else VALVE_Q)}")
 
     # ------------------------------------------------------------------ inputs
-    def on_channel(self, msg: Any, channel: int, value: float) -> None:
-        ns = hi.stamp_ns(msg.header.stamp)
+    def on_channel(self, msg: bytes, channel: int, value: float) -> None:
+        ns = hi.message_stamp_ns(msg)
         if self.last_ns is not None and ns <= self.last_ns:
             if ns == self.last_ns and channel == 0 and self.last_output is not None:
                 self.republish()  # the plant resent its sample: pass the resend on
@@ -130,8 +134,8 @@ class EstimatorNode(Node):
         row[CHANNELS] |= 1 << channel
         self.process()
 
-    def on_command(self, msg: JointState) -> None:
-        ns = hi.stamp_ns(msg.header.stamp)
+    def on_command(self, msg: bytes) -> None:
+        ns = hi.message_stamp_ns(msg)
         if self.mode == "pump":
             command: Any = np.array(self.msgs.read_pump_speeds(msg))
             ok = bool(np.all(np.isfinite(command)))

@@ -11,11 +11,12 @@ Every figure is measured in one run next to its baseline:
 * **offline real-time factor** of the closed-loop chirp for both drives (100 s; 10 s with
   ``quick``), and its scaling: a 10x longer run against a short one (time ratio, peak
   memory);
-* **lockstep graph throughput** [samples/s] for both drives with the events executor
-  (baseline: rclpy's SingleThreadedExecutor);
+* **lockstep graph throughput** [samples/s] for both drives, the nodes composed in one
+  process on the events executor (baselines: a process per node with the events
+  executor, and with rclpy's SingleThreadedExecutor: ``GRAPH_VARIANTS``);
 * **realtime loop** of both drives: latency from a sample's stamp to the arrival of
   its command (p50, p99, max [us]), missed 1 ms deadlines (ratio, longest run of misses)
-  over 30 s (5 s with ``quick``), events executor (baseline: single-threaded);
+  over 30 s (5 s with ``quick``), the same three ways;
 * **memory** of a long lockstep run with the recorder (pump, 60 s of samples; 10 s with
   ``quick``): every node's resident set size, sampled once a second, from a quarter of
   the run to its end (growth [MiB] per node; the bag's size for comparison). Not part of
@@ -165,34 +166,45 @@ def offline(*, duration: float) -> dict[str, Any]:
     return out
 
 
-def lockstep(*, duration: float, workdir: Path) -> dict[str, Any]:
-    """Lockstep samples per second of each drive, events vs single-threaded executor."""
-    out: dict[str, Any] = {}
+# How the graph runs in the graph sections: (suffix of the keys, executor, composed). The
+# first is the headline (the keys of KEYS): the nodes in one process on one executor; the
+# others are its baselines: a process per node, with the events executor and with
+# rclpy's SingleThreadedExecutor.
+GRAPH_VARIANTS = (("", "events", True), ("_separate", "events", False),
+                  ("_separate_single", "single", False))
+
+
+def _graph_runs(clock: str, reference: str, *, duration: float, workdir: Path
+                ) -> dict[str, dict[str, Any]]:
+    """The plant's statistics of a run of each drive in each of ``GRAPH_VARIANTS``
+    (key: mode + suffix; empty when the run failed)."""
+    out = {}
     for mode in ("pump", "valve"):
-        for executor in ("events", "single"):
-            config = run_config(mode=mode, reference="chirp", duration=duration)
-            r = launch(config, clock="lockstep", executor=executor,
-                       workdir=workdir / f"lockstep_{mode}_{executor}")
-            rate = r.plant_stats.get("steps_per_s", math.nan) if r.ok else math.nan
-            key = f"lockstep_steps_per_s_{mode}" + ("" if executor == "events" else "_single")
-            out[key] = rate
+        for suffix, executor, composed in GRAPH_VARIANTS:
+            config = run_config(mode=mode, reference=reference, duration=duration)
+            r = launch(config, clock=clock, executor=executor, composed=composed,
+                       workdir=workdir / f"{clock}_{mode}{suffix}")
+            out[mode + suffix] = r.plant_stats if r.ok else {}
     return out
 
 
+def lockstep(*, duration: float, workdir: Path) -> dict[str, Any]:
+    """Lockstep samples per second of each drive, composed and as separate processes."""
+    runs = _graph_runs("lockstep", "chirp", duration=duration, workdir=workdir)
+    return {f"lockstep_steps_per_s_{name}": s.get("steps_per_s", math.nan)
+            for name, s in runs.items()}
+
+
 def realtime(*, duration: float, workdir: Path) -> dict[str, Any]:
-    """Realtime latency and missed deadlines of each drive, events vs single executor."""
+    """Realtime latency and missed deadlines of each drive, composed and as separate
+    processes."""
     out: dict[str, Any] = {}
-    for mode in ("pump", "valve"):
-        for executor in ("events", "single"):
-            config = run_config(mode=mode, reference="sine", duration=duration)
-            r = launch(config, clock="realtime", executor=executor,
-                       workdir=workdir / f"realtime_{mode}_{executor}")
-            s = r.plant_stats
-            suffix = f"_{mode}" + ("" if executor == "events" else "_single")
-            for key in ("latency_p50_us", "latency_p99_us", "latency_max_us", "missed_ratio",
-                        "max_consecutive_misses"):
-                out[f"realtime_{key}{suffix}"] = s.get(key, math.nan) if r.ok else math.nan
-    for key in ("latency_p50_us", "latency_p99_us", "missed_ratio"):
+    runs = _graph_runs("realtime", "sine", duration=duration, workdir=workdir)
+    for name, s in runs.items():
+        for key in ("latency_p50_us", "latency_p99_us", "latency_max_us", "missed_ratio",
+                    "max_consecutive_misses"):
+            out[f"realtime_{key}_{name}"] = s.get(key, math.nan)
+    for key in ("latency_p50_us", "latency_p99_us", "missed_ratio", "max_consecutive_misses"):
         out[f"realtime_{key}"] = max(out[f"realtime_{key}_pump"], out[f"realtime_{key}_valve"])
     return out
 

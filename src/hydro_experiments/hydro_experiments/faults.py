@@ -301,15 +301,13 @@ class Context:
         rig_file = work / "rig.yaml"
         save_params(config.params, rig_file)
         specs = graph_nodes(config, clock=clock, source=source, record=record,
-                            rig_file=rig_file, stats_file=work / "stats.json")
+                            rig_file=rig_file, stats_file=work / "stats.json", only=nodes)
         if source != "sim":
             specs[0].parameters.update({"duration": 0.0, **(daq or {})})
         elif daq:
             specs[0].parameters.update(daq)
         for spec in specs:
             spec.parameters.update((overrides or {}).get(spec.name, {}))
-        if nodes is not None:
-            specs = [s for s in specs if s.name in nodes]
         return specs, work
 
     def graph(self, config: RunConfig, **kw: Any) -> Graph:
@@ -1222,13 +1220,11 @@ KINDS = ("out_of_range", "wrong_type", "not_a_choice", "unknown", "params_file_m
 
 def _tiny_bag(path: Path) -> Path:
     """A bag with one rod position message (what the player needs to start)."""
-    from rclpy.serialization import serialize_message
-
     from hydro_experiments.bag import BagWriter
 
     with BagWriter(path) as writer:
         writer.add_topic(hi.ROD_POSITION, hi.TOPIC_TYPES[hi.ROD_POSITION])
-        writer.write(hi.ROD_POSITION, 1, serialize_message(hi.Messages().rod_position(0, 50.0)))
+        writer.write(hi.ROD_POSITION, 1, hi.Messages().rod_position(0, 50.0))
     return path
 
 

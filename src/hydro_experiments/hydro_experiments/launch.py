@@ -36,19 +36,23 @@ from hydro_msgs_py.units import M_PER_MM
 from hydro_plant.params import save_params
 
 __all__ = ["NodeSpec", "LaunchResult", "graph_nodes", "write_params", "Graph", "launch",
-           "CLOCKS", "SOURCES"]
+           "CLOCKS", "SOURCES", "COMPOSED", "NODES"]
 
 CLOCKS = ("lockstep", "realtime")
-EXECUTABLES = {
-    "hydro_plant.node": "plant_node",
-    "hydro_daq.node": "daq_node",
-    "hydro_estimator.node": "estimator_node",
-    "hydro_controller.node": "controller_node",
-    "hydro_controller.reference_node": "reference_node",
-    "hydro_experiments.recorder_node": "recorder_node",
-    "hydro_experiments.player_node": "player_node",
+# module -> (executable, node class): ``ros2 run <package> <executable>``, and the class a
+# composed process builds (``composed_node``)
+NODES = {
+    "hydro_plant.node": ("plant_node", "PlantNode"),
+    "hydro_daq.node": ("daq_node", "DaqNode"),
+    "hydro_estimator.node": ("estimator_node", "EstimatorNode"),
+    "hydro_controller.node": ("controller_node", "ControllerNode"),
+    "hydro_controller.reference_node": ("reference_node", "ReferenceNode"),
+    "hydro_experiments.recorder_node": ("recorder_node", "RecorderNode"),
+    "hydro_experiments.player_node": ("player_node", "PlayerNode"),
 }
+EXECUTABLES = {module: exe for module, (exe, _cls) in NODES.items()}
 SOURCES = ("sim", "daq-sim", "daq")
+COMPOSED = "graph"  #: the process of a composed launch that runs the source and control nodes
 STOP_TIMEOUT = 10.0  # [s] after SIGINT, before SIGKILL
 
 
@@ -92,9 +96,12 @@ class LaunchResult:
 
 def graph_nodes(config: RunConfig, *, clock: str = "lockstep", source: str = "sim",
                 record: Path | None = None, rig_file: Path, stats_file: Path,
-                executor: str = "events", daq: dict[str, Any] | None = None) -> list[NodeSpec]:
-    """The processes of a run and their parameters (``daq``: more parameters of the DAQ
-    bridge, e.g. ``channel_map_file``, ``calibration_file``)."""
+                executor: str = "events", daq: dict[str, Any] | None = None,
+                composed: bool = False, only: tuple[str, ...] | None = None) -> list[NodeSpec]:
+    """The nodes of a run and their parameters (``daq``: more parameters of the DAQ
+    bridge, e.g. ``channel_map_file``, ``calibration_file``; ``composed``: the nodes
+    will share one process, so the plant's realtime loop runs on the executor;
+    ``only``: just these nodes, by name, the source waiting for their subscriptions)."""
     if clock not in CLOCKS:
         raise LaunchError(f"clock = {clock!r} is not allowed (allowed: {', '.join(CLOCKS)})")
     if source not in SOURCES:
@@ -115,10 +122,16 @@ def graph_nodes(config: RunConfig, *, clock: str = "lockstep", source: str = "si
     plant_params = {
         **{k: v for k, v in common.items() if k != "use_sim_time"},
         "seed": config.seed, "p_sum": law.p_sum, "supply_pressure": law.supply_pressure,
-        "duration": config.duration, "expected_subscribers": 1 + (record is not None),
+        "duration": config.duration,
+        # the estimator (or what stands in for it), the recorder, and in realtime the
+        # reference (paced by the samples)
+        "expected_subscribers": 1 + (record is not None) + (
+            clock == "realtime" and (only is None or "reference" in only)),
         "stats_file": str(stats_file)}
     if source == "sim":
-        source_node = NodeSpec("plant", "hydro_plant.node", plant_params, role="source")
+        loop = "poll" if composed and clock == "realtime" else "thread"
+        source_node = NodeSpec("plant", "hydro_plant.node",
+                               {**plant_params, "realtime_loop": loop}, role="source")
     else:
         # daq-sim arms itself (an unattended simulation); the rig waits for the operator
         daq_params = {**plant_params, "backend": "sim" if source == "daq-sim" else "nidaqmx",
@@ -146,7 +159,7 @@ def graph_nodes(config: RunConfig, *, clock: str = "lockstep", source: str = "si
     if record is not None:
         nodes.append(NodeSpec("recorder", "hydro_experiments.recorder_node", {
             **common, "bag": str(record)}, role="recorder"))
-    return nodes
+    return nodes if only is None else [n for n in nodes if n.name in only]
 
 
 def write_params(nodes: list[NodeSpec], path: Path) -> Path:
@@ -181,24 +194,38 @@ class Graph:
     """
 
     def __init__(self, nodes: list[NodeSpec], params_file: Path, workdir: Path, *,
-                 env: Mapping[str, str] | None = None) -> None:
+                 env: Mapping[str, str] | None = None, composed: bool = False) -> None:
         self.nodes = nodes
+        self.composed = composed
         self.params_file = params_file
         self.workdir = workdir
         self.env = dict(env) if env is not None else None
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self.logs: dict[str, Path] = {}
 
+    def processes(self) -> dict[str, list[str]]:
+        """Process name -> command line. Composed: the source and the control nodes in
+        one process ``COMPOSED`` (``composed_node``), the recorder in its own."""
+        ros = ["--ros-args", "--params-file", str(self.params_file)]
+        procs: dict[str, list[str]] = {}
+        together = [n for n in self.nodes if n.role != "recorder"] if self.composed else []
+        if together:
+            procs[COMPOSED] = [sys.executable, "-m", "hydro_experiments.composed_node",
+                               *(f"{n.name}={n.module}" for n in together), *ros]
+        for n in self.nodes:
+            if n not in together:
+                procs[n.name] = [sys.executable, "-m", n.module, "--ros-args", "-r",
+                                 f"__node:={n.name}", *ros[1:]]
+        return procs
+
     def start(self) -> None:
         env = {**(os.environ if self.env is None else self.env), "PYTHONUNBUFFERED": "1"}
-        for n in self.nodes:
-            log = self.workdir / f"{n.name}.log"
-            self.logs[n.name] = log
-            cmd = [sys.executable, "-m", n.module, "--ros-args", "-r", f"__node:={n.name}",
-                   "--params-file", str(self.params_file)]
+        for name, cmd in self.processes().items():
+            log = self.workdir / f"{name}.log"
+            self.logs[name] = log
             with open(log, "wb") as out:
-                self.procs[n.name] = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT,
-                                                      env=env, start_new_session=True)
+                self.procs[name] = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT,
+                                                    env=env, start_new_session=True)
 
     def pids(self) -> dict[str, int]:
         return {name: p.pid for name, p in self.procs.items()}
@@ -266,7 +293,7 @@ def launch(config: RunConfig, *, clock: str = "lockstep", source: str = "sim",
            timeout: float | None = None, executor: str = "events",
            echo: bool = False, arm: bool = False,
            daq: dict[str, Any] | None = None,
-           env: Mapping[str, str] | None = None) -> LaunchResult:
+           env: Mapping[str, str] | None = None, composed: bool = False) -> LaunchResult:
     """Run ``config`` on the node graph and return what happened.
 
     With ``source="daq"`` (the rig) the DAQ bridge is configured through its lifecycle
@@ -288,6 +315,10 @@ def launch(config: RunConfig, *, clock: str = "lockstep", source: str = "sim",
     env
         Environment of the node processes (default: this process'); lets two graphs
         run at the same time on different ``ROS_DOMAIN_ID`` s.
+    composed
+        Run the source and control nodes in one process on one executor
+        (:mod:`hydro_experiments.composed_node`); the recorder keeps its own process.
+        ``exit_codes`` then has ``graph`` (:data:`COMPOSED`) for them.
     """
     record_path = Path(record) if record is not None else None
     if record_path is not None and record_path.exists():
@@ -298,25 +329,26 @@ def launch(config: RunConfig, *, clock: str = "lockstep", source: str = "sim",
     save_params(config.params, rig_file)
     stats_file = work / "plant_stats.json"
     nodes = graph_nodes(config, clock=clock, source=source, record=record_path,
-                        rig_file=rig_file, stats_file=stats_file, executor=executor, daq=daq)
+                        rig_file=rig_file, stats_file=stats_file, executor=executor, daq=daq,
+                        composed=composed)
     params_file = write_params(nodes, work / "params.yaml")
     if timeout is None:
         timeout = 60.0 + config.duration * (5.0 if clock == "lockstep" else 1.5)
         if source == "daq":
             timeout = float("inf")  # the operator arms when the rig is ready
-    source_name = nodes[0].name
-    others = [n.name for n in nodes if n.role == "node"]
+    source_name = COMPOSED if composed else nodes[0].name
+    others = [] if composed else [n.name for n in nodes if n.role == "node"]
     recorders = [n.name for n in nodes if n.role == "recorder"]
     start = time.monotonic()
     message = ""
-    graph = Graph(nodes, params_file, work, env=env)
+    graph = Graph(nodes, params_file, work, env=env, composed=composed)
     try:
         with graph:
             if echo:
                 print(f"launch: {', '.join(f'{k} (pid {v})' for k, v in graph.pids().items())}",
                       file=sys.stderr)
             if source == "daq":
-                message = _prepare_rig(source_name, arm=arm)
+                message = _prepare_rig(nodes[0].name, arm=arm)
             while not message:
                 codes = graph.poll()
                 if codes[source_name] is not None:

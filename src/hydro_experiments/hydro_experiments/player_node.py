@@ -268,8 +268,8 @@ class PlayerNode(Node):
         0, or 1 when the subscribers did not come within ``start_timeout``.
     """
 
-    def __init__(self) -> None:
-        super().__init__("player")
+    def __init__(self, *, cli_args: list[str] | None = None) -> None:
+        super().__init__("player", cli_args=cli_args)
         p = declare(self, SPECS)
         if not p["bag"]:
             raise ParameterError("parameter 'bag' is required: the bag directory to play, "

@@ -33,6 +33,7 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.experimental import EventsExecutor
 from rclpy.qos import QoSProfile
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import FluidPressure, JointState
 
 from hydro_msgs_py import interface as hi
@@ -52,20 +53,12 @@ class ProbeTimeout(HydroError):
 
 def pump_command(ns: int, n1_rev_s: float, n2_rev_s: float) -> JointState:
     """A new pump speed command message [rev/s] stamped ``ns`` (a fresh object)."""
-    msg = hi.Messages().pump_speeds(ns, n1_rev_s, n2_rev_s)
-    out = JointState()
-    out.header.stamp, out.header.frame_id = hi.to_stamp(ns), msg.header.frame_id
-    out.name, out.velocity = list(msg.name), list(msg.velocity)
-    return out
+    return deserialize_message(hi.Messages().pump_speeds(ns, n1_rev_s, n2_rev_s), JointState)
 
 
 def spool_command(ns: int, volts: float) -> JointState:
     """A new spool command message [V] stamped ``ns`` (a fresh object)."""
-    msg = hi.Messages().spool(ns, volts)
-    out = JointState()
-    out.header.stamp, out.header.frame_id = hi.to_stamp(ns), msg.header.frame_id
-    out.name, out.position = list(msg.name), list(msg.position)
-    return out
+    return deserialize_message(hi.Messages().spool(ns, volts), JointState)
 
 
 class Probe:

@@ -210,8 +210,8 @@ class RecorderNode(Node):
         0, or 1 after a write error (returned by :func:`main`).
     """
 
-    def __init__(self) -> None:
-        super().__init__("recorder")
+    def __init__(self, *, cli_args: list[str] | None = None) -> None:
+        super().__init__("recorder", cli_args=cli_args)
         p = declare(self, SPECS)
         if not p["bag"]:
             raise ParameterError("parameter 'bag' is required: the output bag directory "

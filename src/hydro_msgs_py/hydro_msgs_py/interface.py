@@ -41,7 +41,8 @@ The truth message uses the bond-graph reading of JointState for the hydraulic po
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -54,6 +55,7 @@ from rclpy.qos import (
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 
+from hydro_msgs_py import cdr
 from hydro_msgs_py.units import (
     M_PER_MM,
     NS_PER_S,
@@ -73,7 +75,8 @@ __all__ = [
     "ESTIMATE_PRESSURE_A", "ESTIMATE_PRESSURE_B", "SIM_STATE", "DAQ_OUTPUTS", "DIAGNOSTICS",
     "CLOCK_PERIOD_NS", "REFERENCE_LEAD_NS", "HISTORY_DEPTH", "DATA_QOS", "INPUT_QOS", "SUBSCRIBE_QOS", "LATEST_QOS", "CLOCK_QOS", "DIAGNOSTICS_QOS", "input_qos", "FRAME_ID", "SAMPLE_PERIOD_NS",
     "TOPIC_TYPES", "topics_for_mode", "measurement_topics", "command_topic",
-    "stamp_ns", "to_stamp", "Messages", "diagnostics", "OK", "WARN", "ERROR",
+    "stamp_ns", "message_stamp_ns", "joint_arrays", "dropping_malformed", "to_stamp",
+    "Messages", "diagnostics", "OK", "WARN", "ERROR",
 ]
 
 CLOCK = "/clock"
@@ -195,13 +198,47 @@ def to_stamp(ns: int) -> Time:
     return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
 
 
-class Messages:
-    """Builds and reads the graph's messages; one instance per node (it reuses objects).
+def message_stamp_ns(msg: Any) -> int:
+    """The header stamp [ns] of a data message, typed or serialized (``bytes``)."""
+    if isinstance(msg, bytes):
+        return cdr.stamp_ns(msg)
+    return stamp_ns(msg.header.stamp)
 
-    Builders take the model's units and return a message (the same object on every
-    call of the same builder, so publish it before the next call: publishing copies
-    it). Readers return the model's units. ``area_b_mm2`` converts between load
-    pressure and load force.
+
+def joint_arrays(msg: Any) -> tuple[Sequence[str], Sequence[float], Sequence[float],
+                                     Sequence[float]]:
+    """(names, position, velocity, effort) of a JointState, typed or serialized."""
+    if isinstance(msg, bytes):
+        _ns, names, p, v, e = cdr.decode_joint_state(msg)
+        return names, p, v, e
+    return msg.name, msg.position, msg.velocity, msg.effort
+
+
+def dropping_malformed(callback: Callable[[bytes], None], counts: dict[str, int]
+                       ) -> Callable[[bytes], None]:
+    """A raw subscription's callback that drops bytes which are not a message of the
+    topic's type (a raw publisher can send anything), counting them in
+    ``counts["malformed_messages"]``, instead of raising in the executor."""
+    counts.setdefault("malformed_messages", 0)
+
+    def call(msg: bytes) -> None:
+        try:
+            callback(msg)
+        except cdr.CdrError:
+            counts["malformed_messages"] += 1
+
+    return call
+
+
+class Messages:
+    """Builds and reads the graph's messages; one instance per node (it keeps encoders).
+
+    Builders take the model's units and return the serialized message (``bytes``, CDR:
+    :mod:`hydro_msgs_py.cdr`), which every publisher of the type takes and every
+    subscriber receives as the typed message; ``clock`` returns a typed ``Clock``.
+    Readers take a typed or a serialized message (``raw=True`` subscriptions) and
+    return the model's units. ``area_b_mm2`` converts between load pressure and load
+    force.
     """
 
     def __init__(self, *, area_a_mm2: float = 1.0, area_b_mm2: float = 1.0,
@@ -210,8 +247,8 @@ class Messages:
         self.area_b = float(area_b_mm2)
         self._pressure_variance = pressure_variance_mpa2 * PA_PER_MPA ** 2
         self._clock = Clock()
-        self._pressures: dict[str, FluidPressure] = {}
-        self._joints: dict[str, JointState] = {}
+        self._pressures: dict[str, cdr.FluidPressureEncoder] = {}
+        self._joints: dict[tuple[Any, ...], cdr.JointStateEncoder] = {}
 
     # ---------------------------------------------------------------- builders
     def clock(self, ns: int) -> Clock:
@@ -220,62 +257,55 @@ class Messages:
         return self._clock
 
     def _joint_state(self, key: str, ns: int, names: Sequence[str], position: Sequence[float] = (),
-                     velocity: Sequence[float] = (), effort: Sequence[float] = ()) -> JointState:
-        """The JointState of builder ``key`` (one per builder, reused), filled in."""
-        msg = self._joints.get(key)
-        if msg is None:
-            msg = self._joints[key] = JointState()
-            msg.header.frame_id = FRAME_ID
-            msg.name = list(names)
-        st = msg.header.stamp
-        st.sec, st.nanosec = divmod(ns, NS_PER_S)
-        msg.position = position
-        msg.velocity = velocity
-        msg.effort = effort
-        return msg
+                     velocity: Sequence[float] = (), effort: Sequence[float] = ()) -> bytes:
+        """The serialized JointState of builder ``key`` (one encoder per builder, names
+        and array lengths)."""
+        layout = (key, tuple(names), len(position), len(velocity), len(effort))
+        enc = self._joints.get(layout)
+        if enc is None:
+            enc = self._joints[layout] = cdr.JointStateEncoder(
+                names, FRAME_ID, n_position=len(position), n_velocity=len(velocity),
+                n_effort=len(effort))
+        return enc.encode(ns, position, velocity, effort)
 
-    def rod_position(self, ns: int, x_mm: float) -> JointState:
+    def rod_position(self, ns: int, x_mm: float) -> bytes:
         """Measured rod position [mm] -> JointState ``rod`` position [m]."""
         return self._joint_state("rod", ns, (ROD,), position=[mm_to_m(float(x_mm))])
 
-    def pressure(self, ns: int, p_mpa: float, *, key: str = "") -> FluidPressure:
+    def pressure(self, ns: int, p_mpa: float, *, key: str = "") -> bytes:
         """Gauge pressure [MPa] -> FluidPressure, absolute [Pa] (variance in Pa^2).
 
-        ``key`` names the chamber (``header.frame_id``); one message object per key.
+        ``key`` names the chamber (``header.frame_id``); one encoder per key.
         """
-        msg = self._pressures.get(key)
-        if msg is None:
-            msg = self._pressures[key] = FluidPressure()
-            msg.header.frame_id = key or FRAME_ID
-            msg.variance = float(self._pressure_variance)
-        st = msg.header.stamp
-        st.sec, st.nanosec = divmod(ns, NS_PER_S)
-        msg.fluid_pressure = gauge_mpa_to_absolute_pa(float(p_mpa))
-        return msg
+        enc = self._pressures.get(key)
+        if enc is None:
+            enc = self._pressures[key] = cdr.FluidPressureEncoder(
+                key or FRAME_ID, float(self._pressure_variance))
+        return enc.encode(ns, gauge_mpa_to_absolute_pa(float(p_mpa)))
 
-    def pump_speeds(self, ns: int, n1: float, n2: float) -> JointState:
+    def pump_speeds(self, ns: int, n1: float, n2: float) -> bytes:
         """Pump speeds [rev/s] -> JointState ``pump_1``, ``pump_2`` velocity [rad/s]."""
         return self._joint_state("pumps", ns, PUMP_JOINTS,
                                  velocity=[rev_s_to_rad_s(float(n1)),
                                            rev_s_to_rad_s(float(n2))])
 
-    def spool(self, ns: int, volts: float) -> JointState:
+    def spool(self, ns: int, volts: float) -> bytes:
         """Spool command or position [V] -> JointState ``servo_valve`` position [V]."""
         return self._joint_state("spool", ns, (VALVE_JOINT,), position=[float(volts)])
 
-    def reference(self, ns: int, value: float, unit: str) -> JointState:
+    def reference(self, ns: int, value: float, unit: str) -> bytes:
         """Reference: x_ref [mm] -> ``rod`` position [m]; open loop [V] -> ``drive`` [V]."""
         if unit == "V":
             return self._joint_state("drive", ns, (DRIVE,), position=[float(value)])
         return self._joint_state("reference", ns, (ROD,), position=[mm_to_m(float(value))])
 
-    def estimate(self, ns: int, x_mm: float, v_mm_s: float, p_load_mpa: float) -> JointState:
+    def estimate(self, ns: int, x_mm: float, v_mm_s: float, p_load_mpa: float) -> bytes:
         """Estimate -> ``rod`` position [m], velocity [m/s], load force A_B p_L [N]."""
         return self._joint_state("estimate", ns, (ROD,), position=[mm_to_m(float(x_mm))],
                                  velocity=[mm_to_m(float(v_mm_s))],
                                  effort=[float(p_load_mpa) * self.area_b])
 
-    def sim_state(self, ns: int, mode: str, state: Sequence[float]) -> JointState:
+    def sim_state(self, ns: int, mode: str, state: Sequence[float]) -> bytes:
         """Simulation truth from a model state row (``hydro_plant.model`` layout).
 
         Joints: ``rod`` (position [m], velocity [m/s], effort = hydraulic force
@@ -298,52 +328,57 @@ class Messages:
             velocity=[v * M_PER_MM, nan, nan, nan, a1],
             effort=[force, pa * PA_PER_MPA, pb * PA_PER_MPA, ps * PA_PER_MPA, nan])
 
-    def daq_outputs(self, ns: int, names: Sequence[str], volts: Sequence[float]) -> JointState:
+    def daq_outputs(self, ns: int, names: Sequence[str], volts: Sequence[float]) -> bytes:
         """What the DAQ bridge wrote to the card: one joint per output signal, position =
         the volts [V] (the enable lines as a joint ``enable``, 1.0 = enabled)."""
         return self._joint_state("daq_outputs", ns, names, position=[float(v) for v in volts])
 
     # ---------------------------------------------------------------- readers
+    # (each takes a typed message or its serialized bytes)
     @staticmethod
-    def read_rod_position(msg: JointState) -> float:
+    def read_rod_position(msg: JointState | bytes) -> float:
         """[mm] (NaN if the message does not carry the rod's position)."""
-        if len(msg.position) < 1:
+        position = joint_arrays(msg)[1]
+        if len(position) < 1:
             return math.nan
-        return m_to_mm(msg.position[0])
+        return m_to_mm(position[0])
 
     @staticmethod
-    def read_pressure(msg: FluidPressure) -> float:
+    def read_pressure(msg: FluidPressure | bytes) -> float:
         """Gauge [MPa] from an absolute FluidPressure."""
-        return absolute_pa_to_gauge_mpa(msg.fluid_pressure)
+        pa = cdr.decode_fluid_pressure(msg)[1] if isinstance(msg, bytes) else msg.fluid_pressure
+        return absolute_pa_to_gauge_mpa(pa)
 
     @staticmethod
-    def read_pump_speeds(msg: JointState) -> tuple[float, float]:
+    def read_pump_speeds(msg: JointState | bytes) -> tuple[float, float]:
         """[rev/s] of pump_1, pump_2 (NaN where missing)."""
-        v = msg.velocity
+        v = joint_arrays(msg)[2]
         if len(v) < 2:
             return math.nan, math.nan
         return rad_s_to_rev_s(v[0]), rad_s_to_rev_s(v[1])
 
     @staticmethod
-    def read_spool(msg: JointState) -> float:
+    def read_spool(msg: JointState | bytes) -> float:
         """[V] (NaN if missing)."""
-        return msg.position[0] if len(msg.position) >= 1 else math.nan
+        position = joint_arrays(msg)[1]
+        return position[0] if len(position) >= 1 else math.nan
 
     @staticmethod
-    def read_reference(msg: JointState) -> tuple[float, str]:
+    def read_reference(msg: JointState | bytes) -> tuple[float, str]:
         """(value, unit): x_ref [mm] for ``rod``, drive voltage [V] for ``drive``."""
-        if len(msg.position) < 1 or len(msg.name) < 1:
+        names, position, _v, _e = joint_arrays(msg)
+        if len(position) < 1 or len(names) < 1:
             return math.nan, "mm"
-        if msg.name[0] == DRIVE:
-            return msg.position[0], "V"
-        return m_to_mm(msg.position[0]), "mm"
+        if names[0] == DRIVE:
+            return position[0], "V"
+        return m_to_mm(position[0]), "mm"
 
-    def read_estimate(self, msg: JointState) -> tuple[float, float, float]:
+    def read_estimate(self, msg: JointState | bytes) -> tuple[float, float, float]:
         """(x [mm], v [mm/s], p_load [MPa]); NaN where missing."""
-        if len(msg.position) < 1 or len(msg.velocity) < 1 or len(msg.effort) < 1:
+        _names, position, velocity, effort = joint_arrays(msg)
+        if len(position) < 1 or len(velocity) < 1 or len(effort) < 1:
             return math.nan, math.nan, math.nan
-        return (m_to_mm(msg.position[0]), m_to_mm(msg.velocity[0]),
-                msg.effort[0] / self.area_b)
+        return (m_to_mm(position[0]), m_to_mm(velocity[0]), effort[0] / self.area_b)
 
 
 def diagnostics(ns: int, name: str, level: bytes, message: str,

@@ -13,6 +13,7 @@ status (2 for a bad parameter, also for a ROS ``--params-file`` rcl cannot parse
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import os
@@ -21,6 +22,7 @@ import signal
 import sys
 import threading
 import time
+import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,7 +44,8 @@ from rclpy.signals import SignalHandlerOptions
 from hydro_msgs_py.errors import HydroError, ParameterError
 
 __all__ = ["ParamSpec", "COMMON", "declare", "run_node", "make_executor", "spec",
-           "check_params_file", "ros_params_file_problem", "request_stop",
+           "check_params_file", "ros_params_file_problem", "request_stop", "run_nodes",
+           "drive_executor", "create_spread_timer",
            "use_fastdds_profile", "FASTDDS_PROFILE", "write_stats_file"]
 
 IGNORED = ("use_sim_time", "start_type_description_service")
@@ -292,6 +295,22 @@ def ros_params_file_problem(message: str) -> str | None:
     return f"--params-file {path!r} {what} (allowed: {ROS_PARAMS_FILE_FORM})"
 
 
+def create_spread_timer(node: Node, period_s: float, callback: Callable[[], Any]) -> None:
+    """A periodic timer of ``period_s`` whose phase follows from the node's name, so the
+    periodic work of nodes that start together (their diagnostics, in a composed graph
+    on one executor) does not fall into the same millisecond: four diagnostics at once
+    held the 1 kHz loop up for one or two samples, twice a second."""
+    phase = (zlib.crc32(node.get_name().encode()) % 1000 + 1) / 1000 * period_s
+    first: list[Any] = []
+
+    def start() -> None:
+        first[0].cancel()
+        callback()
+        node.create_timer(period_s, callback)
+
+    first.append(node.create_timer(phase, start))
+
+
 def make_executor(kind: str) -> Any:
     """``events`` -> :class:`rclpy.experimental.EventsExecutor`, ``single`` -> stock."""
     if kind == "events":
@@ -303,6 +322,19 @@ def make_executor(kind: str) -> Any:
 
 _STOP = threading.Event()
 FLUSH_TIMEOUT_S = 2.0  # how long a stopping node waits for its last messages to be acked
+
+
+_DRIVERS: list[Callable[[Callable[[float], None], Callable[[], bool]], None]] = []
+
+
+def drive_executor(driver: Callable[[Callable[[float], None], Callable[[], bool]], None]) -> None:
+    """Ask :func:`run_nodes` to hand its main loop to ``driver(spin_once, stopped)``
+    (call from a callback): ``driver`` runs in the spinning thread and must call
+    ``spin_once(timeout_s)`` whenever it waits, and return once ``stopped()`` is true
+    or its work is done (then the ordinary spinning resumes). A node's own loop thus
+    runs in the executor's thread, with no second Python thread to wake or to share
+    the interpreter lock with (the plant's realtime loop in a composed graph)."""
+    _DRIVERS.append(driver)
 
 
 def request_stop() -> None:
@@ -354,6 +386,28 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, *,
     have its last samples acknowledged (a recorder must not lose a node's last
     samples), then the node is destroyed. A second signal does not wait.
     """
+    return run_nodes([factory], args, name=name)
+
+
+DRAIN_S = 0.1  # a composed graph: how long it handles what was queued when it stopped
+
+
+def _drain(executor: Any) -> None:
+    """Composed graph: handle the samples already on their way (the plant ends the run
+    right after it sent the last sample; in separate processes the other nodes still
+    filter and answer it before they are stopped)."""
+    end = time.monotonic() + DRAIN_S
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.01)
+
+
+def run_nodes(factories: Sequence[Callable[[], Any]], args: Sequence[str] | None = None, *,
+              name: str, executor_kind: str | None = None) -> int:
+    """:func:`run_node` for several nodes in one process on one executor (a composed
+    graph): built in order, spun together, stopped together when any of them calls
+    :func:`request_stop` (or on a signal), closed and flushed in reverse order. The
+    executor is ``executor_kind`` or the first node's. Exit status: the first non-zero
+    ``exit_code`` of the nodes, 2 when a node refuses its parameters."""
     use_fastdds_profile()
     try:
         rclpy.init(args=list(args) if args is not None else None,
@@ -366,32 +420,49 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, *,
         return 2
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _on_signal)
-    node = None
+    nodes: list[Any] = []
     interrupted = False
     try:
-        node = factory()
-        executor = make_executor(getattr(node, "executor_kind", "events"))
-        executor.add_node(node)
-        node.executor_ref = executor
+        for factory in factories:
+            nodes.append(factory())
+        executor = make_executor(executor_kind or getattr(nodes[0], "executor_kind", "events"))
+        for node in nodes:
+            executor.add_node(node)
+            node.executor_ref = executor
         # EventsExecutor.spin() does not return on shutdown (seen with rclpy 7.1.6);
         # spin_once with a timeout lets the loop see a stop request.
-        while rclpy.ok() and not _STOP.is_set():
+        # Everything built so far lives until the end: out of the collector's sight, a
+        # full collection no longer walks the modules' objects (it paused a 1 kHz loop
+        # for 70-250 ms).
+        gc.collect()
+        gc.freeze()
+        # the stop request is the loop's only per-event check (rclpy.ok() takes locks;
+        # a context shut down under the loop shows as an exception of spin_once)
+        stopped = _STOP.is_set
+        spin_once = lambda timeout_s: executor.spin_once(timeout_sec=timeout_s)  # noqa: E731
+        while not stopped():
             try:
-                executor.spin_once(timeout_sec=0.1)
+                if _DRIVERS:
+                    _DRIVERS.pop(0)(spin_once, stopped)
+                else:
+                    executor.spin_once(timeout_sec=0.1)
             except RuntimeError:
                 if rclpy.ok():
                     raise
                 break  # the context went down under a callback
+        if len(nodes) > 1 and rclpy.ok():
+            _drain(executor)
     except HydroError as err:
         print(f"{name}: error: {err}", file=sys.stderr, flush=True)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         interrupted = True
     finally:
-        if node is not None:
+        for node in reversed(nodes):
             close = getattr(node, "close", None)
             if close is not None:
                 close()
+        for node in reversed(nodes):
             if not interrupted and rclpy.ok():
                 _flush(node, FLUSH_TIMEOUT_S)
             try:
@@ -399,4 +470,5 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, *,
             except Exception:  # noqa: BLE001 - best effort at shutdown
                 pass
         rclpy.try_shutdown()
-    return int(getattr(node, "exit_code", 0) or 0)
+    codes = [int(getattr(node, "exit_code", 0) or 0) for node in nodes]
+    return next((c for c in codes if c), 0)

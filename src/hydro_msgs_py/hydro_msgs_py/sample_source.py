@@ -48,6 +48,12 @@ def set_timer_slack_ns(ns: int) -> None:
         pass
 
 
+def _sleep_until(ns: int) -> None:
+    remaining = (ns - time.time_ns()) * 1e-9
+    if remaining > 0:
+        time.sleep(remaining)
+
+
 class MeasurementPublisher:
     """The measurement topics of one drive on ``node``, published from model units.
 
@@ -165,7 +171,10 @@ class SampleLoop:
             self.stop_event.set()
 
     def on_command(self, ns: int, command: np.ndarray | None) -> None:
-        """A command stamped ``ns`` (None: not finite/complete, counted and ignored)."""
+        """A command stamped ``ns`` (None: not finite/complete, counted and ignored;
+        after the end of the run: ignored)."""
+        if self.state == "done":
+            return
         if command is None:
             self.counts["invalid_commands"] += 1
             return
@@ -210,57 +219,85 @@ class SampleLoop:
         self.latencies[self.n_latency % self.latencies.size] = now - ns
         self.n_latency += 1
 
-    def run_realtime(self, *, delay_s: float = 0.2, paced: bool = False) -> None:
-        """The 1 kHz loop (call in a thread, after :meth:`start` conditions are met).
-
-        ``paced``: ``send`` itself blocks until its sample is taken (a hardware-timed
-        read, the DAQ bridge on a card), so the loop never sleeps; stamps stay
-        ``t0 + k * 1 ms`` on the sample clock's grid.
-        """
-        set_timer_slack_ns(10_000)
+    def begin_realtime(self, delay_s: float = 0.2) -> int:
+        """Fix the stamp of sample 0 on the 1 ms grid, ``delay_s`` from now [ns]."""
         self.t0 = (time.time_ns() // PERIOD_NS + int(delay_s * 1000)) * PERIOD_NS
         self.state = "running"
         self.running_since = time.monotonic() + delay_s
+        return self.t0
+
+    def realtime_sample(self, k: int) -> bool:
+        """Sample k is due: apply the command that arrived for sample k-1 (or hold the
+        last one and count a missed deadline), send sample k; True when the run ended."""
+        if k > 0:
+            with self._lock:
+                on_time = self._arrived_for >= k - 1
+                command = self.command.copy()
+            if not on_time and self._arrived_for >= 0:  # from the first command on
+                self.counts["missed_deadlines"] += 1
+                self._misses_in_row += 1
+                self.counts["max_consecutive_misses"] = max(
+                    self.counts["max_consecutive_misses"], self._misses_in_row)
+            else:
+                self._misses_in_row = 0
+            self.apply(command)
+        self.k = k
+        self.send(k)
+        if self.duration_ns and k * PERIOD_NS >= self.duration_ns:
+            self.end()
+            self.finish()
+            return True
+        return False
+
+    def run_realtime(self, *, delay_s: float = 0.2, paced: bool = False,
+                     wait_until: Callable[[int], None] | None = None) -> None:
+        """The 1 kHz loop (call it in a thread, after :meth:`start` conditions are met).
+
+        ``paced``: ``send`` itself blocks until its sample is taken (a hardware-timed
+        read, the DAQ bridge on a card), so the loop never sleeps; stamps stay
+        ``t0 + k * 1 ms`` on the sample clock's grid. ``wait_until(ns)``: how to pass
+        the time until a sample is due (default: sleep); a composed graph spins its
+        executor there, so the whole loop runs in one thread.
+        """
+        set_timer_slack_ns(10_000)
+        self.begin_realtime(delay_s)
+        wait = wait_until or _sleep_until
         k = 0
         while not self.stop_event.is_set():
-            deadline = self.t0 + k * PERIOD_NS
-            remaining = (deadline - time.time_ns()) * 1e-9
-            if remaining > 0 and not paced:
-                time.sleep(remaining)
-            if k > 0:
-                with self._lock:
-                    on_time = self._arrived_for >= k - 1
-                    command = self.command.copy()
-                if not on_time and self._arrived_for >= 0:  # from the first command on
-                    self.counts["missed_deadlines"] += 1
-                    self._misses_in_row += 1
-                    self.counts["max_consecutive_misses"] = max(
-                        self.counts["max_consecutive_misses"], self._misses_in_row)
-                else:
-                    self._misses_in_row = 0
-                self.apply(command)
-            self.k = k
-            self.send(k)
-            if self.duration_ns and k * PERIOD_NS >= self.duration_ns:
-                self.end()
-                self.finish()
+            if not paced:
+                wait(self.t0 + k * PERIOD_NS)
+                if self.stop_event.is_set():
+                    return
+            if self.realtime_sample(k):
                 return
             k += 1
 
     # ------------------------------------------------------------------ report
-    def stats(self) -> dict[str, Any]:
-        """Counters; realtime: the latency distribution [us] and the missed ratio."""
+    def stats(self, recent: int = 0) -> dict[str, Any]:
+        """Counters; realtime: the latency distribution [us] and the missed ratio.
+
+        ``recent``: the latency figures of the newest ``recent`` commands only (what
+        the periodic diagnostics publish: a percentile of the whole run would cost the
+        loop milliseconds when the run is long); 0: of the whole run.
+        """
         out: dict[str, Any] = {"clock": "lockstep" if self.lockstep else "realtime",
                                "samples": self.k, "state": self.state, **self.counts}
         if self.running_since is not None:
             wall = (self.ended or time.monotonic()) - self.running_since
             out["running_wall_s"] = wall
             out["steps_per_s"] = self.k / wall if wall > 0 else 0.0
-        n = min(self.n_latency, self.latencies.size)
+        size = self.latencies.size
+        n = min(self.n_latency, size)
+        if recent and n > recent:
+            n = recent
+            end = self.n_latency % size or size
+            lat = (self.latencies[end - n:end] if end >= n else
+                   np.concatenate((self.latencies[end - n:], self.latencies[:end])))
+        else:
+            lat = self.latencies[:n]
         if n:
-            lat = self.latencies[:n] * 1e-3
-            out.update(latency_p50_us=float(np.percentile(lat, 50)),
-                       latency_p99_us=float(np.percentile(lat, 99)),
-                       latency_max_us=float(np.max(lat)), latency_count=n,
+            p50, p99 = np.percentile(lat, (50, 99)) * 1e-3
+            out.update(latency_p50_us=float(p50), latency_p99_us=float(p99),
+                       latency_max_us=float(np.max(lat)) * 1e-3, latency_count=n,
                        missed_ratio=self.counts["missed_deadlines"] / max(self.k, 1))
         return out

@@ -33,7 +33,9 @@ from sensor_msgs.msg import JointState
 from hydro_msgs_py import interface as hi
 from hydro_msgs_py.node_support import (
     COMMON,
+    create_spread_timer,
     declare,
+    drive_executor,
     request_stop,
     run_node,
     spec,
@@ -55,6 +57,10 @@ SPECS = COMMON + (
     spec("publish_truth", True, "publish the true state on /hydro/sim/state"),
     spec("expected_subscribers", 1, "subscribers of the rod position to wait for before the "
          "first sample", minimum=0, maximum=100),
+    spec("realtime_loop", "thread", "realtime: thread = the 1 kHz loop in its own thread; "
+         "executor = the loop runs in the executor's thread and spins it between samples "
+         "(one Python thread: for a composed graph); poll = executor, polling without "
+         "blocking (keeps one core busy, and awake)", choices=("thread", "executor", "poll")),
     spec("resend_timeout", 0.5, "lockstep: send a sample again when no command came within",
          unit="s", minimum=0.01, maximum=60.0),
     spec("start_timeout", 60.0, "give up when the graph is not connected within", unit="s",
@@ -65,7 +71,10 @@ SPECS = COMMON + (
 )
 
 
-def parse_command(msgs: hi.Messages, mode: str, msg: JointState) -> np.ndarray | None:
+DIAGNOSTICS_LATENCY_WINDOW = 1000  # commands (1 s at 1 kHz) the diagnostics' latency covers
+
+
+def parse_command(msgs: hi.Messages, mode: str, msg: JointState | bytes) -> np.ndarray | None:
     """A command message in model units ([n1, n2] rev/s or [u V, 0]); None if unusable."""
     if mode == "pump":
         n1, n2 = msgs.read_pump_speeds(msg)
@@ -77,8 +86,8 @@ def parse_command(msgs: hi.Messages, mode: str, msg: JointState) -> np.ndarray |
 class PlantNode(Node):
     """The simulated rig (see the module docstring)."""
 
-    def __init__(self) -> None:
-        super().__init__("plant")
+    def __init__(self, *, cli_args: list[str] | None = None) -> None:
+        super().__init__("plant", cli_args=cli_args)
         p = declare(self, SPECS)
         self.mode: str = p["mode"]
         self.lockstep = p["clock"] == "lockstep"
@@ -106,12 +115,14 @@ class PlantNode(Node):
                                resend_ns=int(p["resend_timeout"] * 1e9))
         self.sub_cmd = self.create_subscription(
             JointState, hi.command_topic(self.mode),
-            lambda m: self.loop.on_command(hi.stamp_ns(m.header.stamp),
-                                           parse_command(self.msgs, self.mode, m)),
-            hi.input_qos(p["clock"]))
+            hi.dropping_malformed(lambda m: self.loop.on_command(
+                hi.message_stamp_ns(m), parse_command(self.msgs, self.mode, m)),
+                self.loop.counts),
+            hi.input_qos(p["clock"]), raw=True)
         self.started = time.monotonic()
         self._thread: threading.Thread | None = None
-        self.create_timer(p["diagnostics_period"], self.publish_diagnostics)
+        self.realtime_loop = p["realtime_loop"]
+        create_spread_timer(self, p["diagnostics_period"], self.publish_diagnostics)
         self._start_timer = self.create_timer(0.01, self.tick)
         self.get_logger().info(f"{self.mode} plant, {p['clock']} clock, "
                                f"{self.plant.substeps} RK4 sub-steps per sample")
@@ -136,6 +147,9 @@ class PlantNode(Node):
                     and self.out.subscribers() >= self.expected_subscribers):
                 if self.lockstep:
                     loop.start()
+                elif self.realtime_loop in ("executor", "poll"):
+                    loop.state = "starting"
+                    drive_executor(self._drive_realtime)
                 else:
                     loop.state = "starting"
                     self._thread = threading.Thread(target=loop.run_realtime,
@@ -150,13 +164,31 @@ class PlantNode(Node):
         elif self.lockstep:
             loop.resend_if_quiet()
 
-    def stats(self) -> dict[str, Any]:
-        return {"mode": self.mode, **self.loop.stats()}
+    def _drive_realtime(self, spin_once: Any, stopped: Any) -> None:
+        """``realtime_loop: executor`` or ``poll``: the 1 kHz loop in the executor's
+        thread; the graph's callbacks run while it waits for the next sample. ``poll``
+        never blocks: a vCPU that idles between samples runs the next sample's chain
+        about 1.5x slower (woken cold; measured in ``hydro bench``)."""
+        loop = self.loop
+        poll = self.realtime_loop == "poll"
+
+        def wait_until(ns: int) -> None:
+            while not stopped():
+                left = ns - time.time_ns()
+                if left <= 0:
+                    return
+                spin_once(0.0 if poll else left * 1e-9)
+            loop.stop_event.set()
+
+        loop.run_realtime(wait_until=wait_until)
+
+    def stats(self, recent: int = 0) -> dict[str, Any]:
+        return {"mode": self.mode, **self.loop.stats(recent)}
 
     def publish_diagnostics(self) -> None:
         state = self.loop.state
         level = hi.OK if state in ("running", "done") else hi.WARN
-        values = self.stats()
+        values = self.stats(recent=DIAGNOSTICS_LATENCY_WINDOW)
         values["sim_time_s"] = self.loop.k * hi.SAMPLE_PERIOD_NS * 1e-9
         self.pub_diag.publish(hi.diagnostics(
             self.get_clock().now().nanoseconds, "hydro/plant", level, state, values,

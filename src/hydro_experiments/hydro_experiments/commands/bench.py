@@ -66,17 +66,19 @@ def table(result: dict) -> str:
         rows.append(f"  scaling: {s['long_s']:g} s run / {s['short_s']:g} s run = "
                     f"{s['time_ratio']:.2f}x the time; peak memory {s['peak_mib_short']:.1f} -> "
                     f"{s['peak_mib_long']:.1f} MiB (records {s['record_mib_per_s']:.2f} MiB/s)")
+    ways = (("composed", ""), ("separate", "_separate"), ("separate, single", "_separate_single"))
     if "lockstep_steps_per_s_pump" in d:
-        rows.append("lockstep graph [samples/s]")
+        rows.append("lockstep graph [samples/s]: composed (one process, events executor) | "
+                    "a process per node, events | the same, SingleThreadedExecutor")
         for m in ("pump", "valve"):
-            row(f"{m}, events executor", d[f"lockstep_steps_per_s_{m}"],
-                "single-threaded executor", d[f"lockstep_steps_per_s_{m}_single"])
+            rows.append(f"  {m:<5}: " + " | ".join(
+                _fmt(d[f"lockstep_steps_per_s_{m}{suffix}"]) for _w, suffix in ways))
     if "realtime_latency_p50_us_pump" in d:
         rows.append("realtime loop, latency sensor stamp -> command [us]")
         for m in ("pump", "valve"):
-            for ex, suffix in (("events", ""), ("single", "_single")):
+            for way, suffix in ways:
                 rows.append(
-                    f"  {m}, {ex:<6}: p50 {_fmt(d[f'realtime_latency_p50_us_{m}{suffix}'])}  "
+                    f"  {m}, {way:<16}: p50 {_fmt(d[f'realtime_latency_p50_us_{m}{suffix}'])}  "
                     f"p99 {_fmt(d[f'realtime_latency_p99_us_{m}{suffix}'])}  "
                     f"max {_fmt(d[f'realtime_latency_max_us_{m}{suffix}'])}  missed "
                     f"{100 * d[f'realtime_missed_ratio_{m}{suffix}']:.2f} %  longest run of "

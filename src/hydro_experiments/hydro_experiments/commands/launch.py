@@ -23,6 +23,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workdir", metavar="DIR", help="keep params and logs here")
     p.add_argument("--executor", choices=("events", "single"), default="events",
                    help="rclpy executor of the nodes (default events)")
+    p.add_argument("--composed", action="store_true",
+                   help="run the plant (or DAQ bridge), estimator, controller and reference "
+                        "in one process on one executor (the recorder keeps its own); "
+                        "realtime: the loop polls, keeping one core busy")
     p.add_argument("--channel-map", metavar="FILE",
                    help="--source daq/daq-sim: channel map YAML (default: the shipped "
                         "Appendix D map of the mode)")
@@ -44,6 +48,7 @@ def run(args: argparse.Namespace) -> int:
         daq["calibration_file"] = str(Path(args.calibration).resolve())
     result = launch(config, clock=args.clock, source=args.source, record=args.record,
                     workdir=args.workdir, executor=args.executor, echo=not args.json,
+                    composed=args.composed,
                     arm=args.arm, daq=daq)
     summary = {"ok": result.ok, "exit_codes": result.exit_codes,
                "wall_time_s": round(result.wall_time_s, 3), "workdir": str(result.workdir),
