@@ -27,7 +27,13 @@ from sensor_msgs.msg import JointState
 from hydro_controller.laws import LawConfig, make_law
 from hydro_msgs_py import interface as hi
 from hydro_msgs_py.errors import HydroError, ParameterError
-from hydro_msgs_py.node_support import COMMON, create_spread_timer, declare, run_node, spec
+from hydro_msgs_py.node_support import (
+    COMMON,
+    create_housekeeping_timer,
+    declare,
+    run_node,
+    spec,
+)
 from hydro_plant.params import load_params
 
 SPECS = COMMON + (
@@ -89,7 +95,7 @@ class ControllerNode(Node):
         for topic, callback in ((hi.ESTIMATE, self.on_estimate), (hi.REFERENCE, self.on_reference)):
             self.create_subscription(JointState, topic,
                                      hi.dropping_malformed(callback, self.counts), qos, raw=True)
-        create_spread_timer(self, p["diagnostics_period"], self.publish_diagnostics)
+        create_housekeeping_timer(self, p["diagnostics_period"], self.publish_diagnostics)
         self.get_logger().info(f"{self.mode} {p['law']} law, K = {self.gains()}")
 
     # ------------------------------------------------------------------ law

@@ -133,7 +133,7 @@ from hydro_msgs_py import interface as hi
 from hydro_msgs_py.errors import HydroError, ParameterError
 from hydro_msgs_py.node_support import (
     COMMON,
-    create_spread_timer,
+    create_housekeeping_timer,
     declare,
     request_stop,
     run_node,
@@ -261,7 +261,7 @@ class DaqNode(LifecycleNode):
                                               hi.DIAGNOSTICS_QOS)
         self._guard_change_state()
         self.started = time.monotonic()
-        create_spread_timer(self, p["diagnostics_period"], self.publish_diagnostics)
+        create_housekeeping_timer(self, p["diagnostics_period"], self.publish_diagnostics)
         self.create_timer(0.01, self.tick)
         self.get_logger().info(f"{self.mode} DAQ bridge, {p['backend']} backend, {p['clock']} "
                                f"clock, watchdog {p['watchdog_timeout'] * 1e3:g} ms; "

@@ -34,7 +34,13 @@ from hydro_estimator import EstimatorConfig, make_estimator
 from hydro_estimator.common import PUMP_Q, VALVE_Q
 from hydro_msgs_py import interface as hi
 from hydro_msgs_py.errors import ParameterError
-from hydro_msgs_py.node_support import COMMON, create_spread_timer, declare, run_node, spec
+from hydro_msgs_py.node_support import (
+    COMMON,
+    create_housekeeping_timer,
+    declare,
+    run_node,
+    spec,
+)
 from hydro_plant.params import load_params
 
 SPECS = COMMON + (
@@ -105,7 +111,7 @@ class EstimatorNode(Node):
         for msg_type, topic, callback in inputs:
             self.create_subscription(msg_type, topic, hi.dropping_malformed(callback, self.counts),
                                      qos, raw=True)
-        create_spread_timer(self, p["diagnostics_period"], self.publish_diagnostics)
+        create_housekeeping_timer(self, p["diagnostics_period"], self.publish_diagnostics)
         kind = "Kalman filter" if self.mode == "pump" else "unscented Kalman filter"
         self.get_logger().info(f"{self.mode} {kind}, Q diag "
                                f"{list(p['q_diagonal']) or list(PUMP_Q if self.mode == 'pump' else VALVE_Q)}")

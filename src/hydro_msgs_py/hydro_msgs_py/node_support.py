@@ -45,7 +45,7 @@ from hydro_msgs_py.errors import HydroError, ParameterError
 
 __all__ = ["ParamSpec", "COMMON", "declare", "run_node", "make_executor", "spec",
            "check_params_file", "ros_params_file_problem", "request_stop", "run_nodes",
-           "drive_executor", "create_spread_timer",
+           "drive_executor", "create_housekeeping_timer", "run_housekeeping",
            "use_fastdds_profile", "FASTDDS_PROFILE", "write_stats_file"]
 
 IGNORED = ("use_sim_time", "start_type_description_service")
@@ -295,20 +295,46 @@ def ros_params_file_problem(message: str) -> str | None:
     return f"--params-file {path!r} {what} (allowed: {ROS_PARAMS_FILE_FORM})"
 
 
-def create_spread_timer(node: Node, period_s: float, callback: Callable[[], Any]) -> None:
-    """A periodic timer of ``period_s`` whose phase follows from the node's name, so the
-    periodic work of nodes that start together (their diagnostics, in a composed graph
-    on one executor) does not fall into the same millisecond: four diagnostics at once
-    held the 1 kHz loop up for one or two samples, twice a second."""
+_DEFERRED: list[Callable[[], Any]] = []  # housekeeping due while a driver runs the loop
+_DEFER = threading.Event()  # set while a driver (drive_executor) runs the loop
+
+
+def create_housekeeping_timer(node: Node, period_s: float, callback: Callable[[], Any]
+                              ) -> None:
+    """Periodic work off the control path (a node's diagnostics) every ``period_s``.
+
+    The phase follows from the node's name, so the nodes of a composed graph do not all
+    do it in the same millisecond (four diagnostics at once held the 1 kHz loop up for
+    a sample or two, twice a second). While a driver runs the loop
+    (:func:`drive_executor`), a due callback is only queued, and the driver runs it in
+    its slack (:func:`run_housekeeping`): a diagnostics message costs 0.2-0.8 ms, most of
+    a sample period.
+    """
     phase = (zlib.crc32(node.get_name().encode()) % 1000 + 1) / 1000 * period_s
+
+    def due() -> None:
+        if not _DEFER.is_set():
+            callback()
+        elif callback not in _DEFERRED:
+            _DEFERRED.append(callback)
+
     first: list[Any] = []
 
     def start() -> None:
         first[0].cancel()
-        callback()
-        node.create_timer(period_s, callback)
+        due()
+        node.create_timer(period_s, due)
 
     first.append(node.create_timer(phase, start))
+
+
+def run_housekeeping() -> bool:
+    """For a driver with time to spare: run the oldest queued housekeeping callback;
+    False when none was queued."""
+    if not _DEFERRED:
+        return False
+    _DEFERRED.pop(0)()
+    return True
 
 
 def make_executor(kind: str) -> Any:
@@ -443,7 +469,13 @@ def run_nodes(factories: Sequence[Callable[[], Any]], args: Sequence[str] | None
         while not stopped():
             try:
                 if _DRIVERS:
-                    _DRIVERS.pop(0)(spin_once, stopped)
+                    _DEFER.set()
+                    try:
+                        _DRIVERS.pop(0)(spin_once, stopped)
+                    finally:
+                        _DEFER.clear()
+                        while run_housekeeping():
+                            pass
                 else:
                     executor.spin_once(timeout_sec=0.1)
             except RuntimeError:

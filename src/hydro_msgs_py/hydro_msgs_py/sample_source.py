@@ -226,6 +226,10 @@ class SampleLoop:
         self.running_since = time.monotonic() + delay_s
         return self.t0
 
+    def answered(self) -> bool:
+        """Realtime: the command for the newest sample sent has arrived."""
+        return self._arrived_for >= self.k
+
     def realtime_sample(self, k: int) -> bool:
         """Sample k is due: apply the command that arrived for sample k-1 (or hold the
         last one and count a missed deadline), send sample k; True when the run ended."""

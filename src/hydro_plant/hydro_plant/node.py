@@ -33,10 +33,11 @@ from sensor_msgs.msg import JointState
 from hydro_msgs_py import interface as hi
 from hydro_msgs_py.node_support import (
     COMMON,
-    create_spread_timer,
+    create_housekeeping_timer,
     declare,
     drive_executor,
     request_stop,
+    run_housekeeping,
     run_node,
     spec,
     write_stats_file,
@@ -71,6 +72,9 @@ SPECS = COMMON + (
 )
 
 
+# realtime on the executor: housekeeping (diagnostics) runs once the sample's command is
+# in and at least this much time is left before the next sample
+HOUSEKEEPING_SLACK_NS = 500_000
 DIAGNOSTICS_LATENCY_WINDOW = 1000  # commands (1 s at 1 kHz) the diagnostics' latency covers
 
 
@@ -122,7 +126,7 @@ class PlantNode(Node):
         self.started = time.monotonic()
         self._thread: threading.Thread | None = None
         self.realtime_loop = p["realtime_loop"]
-        create_spread_timer(self, p["diagnostics_period"], self.publish_diagnostics)
+        create_housekeeping_timer(self, p["diagnostics_period"], self.publish_diagnostics)
         self._start_timer = self.create_timer(0.01, self.tick)
         self.get_logger().info(f"{self.mode} plant, {p['clock']} clock, "
                                f"{self.plant.substeps} RK4 sub-steps per sample")
@@ -177,6 +181,8 @@ class PlantNode(Node):
                 left = ns - time.time_ns()
                 if left <= 0:
                     return
+                if left > HOUSEKEEPING_SLACK_NS and loop.answered() and run_housekeeping():
+                    continue  # the sample's command is in: time for diagnostics
                 spin_once(0.0 if poll else left * 1e-9)
             loop.stop_event.set()
 
