@@ -23,11 +23,11 @@ def test_bench_json_has_every_key_and_measures_the_micro_costs(capsys) -> None:
 
 
 @pytest.mark.graph
-def test_memory_section_samples_every_node_of_a_recorded_run(tmp_path, ros_domain) -> None:
+def test_memory_section_samples_every_process_of_a_recorded_run(tmp_path, ros_domain) -> None:
     d = memory(duration=3.0, workdir=tmp_path, period_s=0.25)
     assert d["memory_run_ok"]
-    nodes = set(d["memory_rss_mib"])
-    assert {"plant", "estimator", "controller", "reference", "recorder"} <= nodes, nodes
+    processes = set(d["memory_rss_mib"])
+    assert processes == {"composed_node", "recorder"}, processes
     for start, end in d["memory_rss_mib"].values():
         assert 10 < start < 2000 and 10 < end < 2000  # MiB: a Python process with rclpy
     assert d["memory_max_growth_mib"] == pytest.approx(max(d["memory_growth_mib"].values()),

@@ -17,8 +17,8 @@ Every figure is measured in one run next to its baseline:
 * **realtime loop** of both drives: latency from a sample's stamp to the arrival of
   its command (p50, p99, max [us]), missed 1 ms deadlines (ratio, longest run of misses)
   over 30 s (5 s with ``quick``), the same three ways;
-* **memory** of a long lockstep run with the recorder (pump, 60 s of samples; 10 s with
-  ``quick``): every node's resident set size, sampled once a second, from a quarter of
+* **memory** of a long lockstep run with the recorder (pump, composed, 60 s of samples;
+  10 s with ``quick``): every process' resident set size, sampled once a second, from a quarter of
   the run to its end (growth [MiB] per node; the bag's size for comparison). Not part of
   the default run (``--only memory``).
 
@@ -215,11 +215,15 @@ def _node_name(proc: Any) -> str:
     for arg in cmd:
         if arg.startswith("__node:="):
             return arg.split(":=", 1)[1]
+    if "-m" in cmd[:-1]:  # the composed graph's process
+        return cmd[cmd.index("-m") + 1].rsplit(".", 1)[-1]
     return Path(cmd[0]).name if cmd else str(proc.pid)
 
 
 def memory(*, duration: float, workdir: Path, period_s: float = 1.0) -> dict[str, Any]:
-    """RSS of every node of a lockstep run with the recorder, a quarter in and at the end."""
+    """RSS of every process of a lockstep run with the recorder, a quarter in and at the
+    end; the graph composed (its fastest: the most samples per second for the recorder
+    to take and write)."""
     import threading
 
     import psutil
@@ -228,7 +232,8 @@ def memory(*, duration: float, workdir: Path, period_s: float = 1.0) -> dict[str
     bag = workdir / "memory_bag"
     result: dict[str, Any] = {}
     thread = threading.Thread(target=lambda: result.update(run=launch(
-        config, clock="lockstep", record=bag, workdir=workdir / "memory")), daemon=True)
+        config, clock="lockstep", record=bag, workdir=workdir / "memory", composed=True)),
+        daemon=True)
     me = psutil.Process()
     samples: list[tuple[float, dict[str, float]]] = []
     t0 = time.monotonic()

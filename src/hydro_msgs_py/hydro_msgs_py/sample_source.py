@@ -9,10 +9,12 @@ the measurement publishers; :class:`SampleLoop` is the timing protocol of both c
   the graph is connected and resends the current sample when no command comes;
   :meth:`SampleLoop.on_command` applies the command stamped with the current sample,
   advances and sends the next one.
-* ``realtime``: :meth:`SampleLoop.run_realtime` (its own thread) ticks at 1 kHz on the
-  wall clock, applies the newest command that arrived for the previous sample (or holds
-  the last one, a missed deadline), and sends the new sample; latency from the sample's
-  stamp to the command's arrival and missed deadlines are counted.
+* ``realtime``: :meth:`SampleLoop.run_realtime` ticks at 1 kHz on the wall clock,
+  applies the newest command that arrived for the previous sample (or holds the last
+  one, a missed deadline), and sends the new sample; latency from the sample's stamp to
+  the command's arrival and missed deadlines are counted. It runs in its own thread
+  and sleeps between samples, or (a composed graph) in the executor's thread, spinning
+  the executor while it waits (``wait_until``).
 
 The node supplies three callables: ``send(k, ns)`` publishes sample k, ``apply(command)``
 advances its plant (or writes its outputs) with a command, and ``finish()`` ends the run.

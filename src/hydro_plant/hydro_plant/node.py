@@ -16,7 +16,10 @@ Two clocks (parameter ``clock``), the protocol of
 * ``realtime``: a 1 kHz wall-clock loop; each tick applies the command that arrived for
   the previous sample (or holds the last one: a missed deadline) and publishes the new
   sample. Latency (sensor stamp to command arrival) and missed deadlines are counted
-  and published on ``/diagnostics`` and, at the end, in ``stats_file``.
+  and published on ``/diagnostics`` and, at the end, in ``stats_file``. The loop runs
+  in its own thread (``realtime_loop: thread``), or in the executor's thread
+  (``executor``, ``poll``: for a composed graph, where the estimator and controller
+  callbacks run on the same executor between samples).
 """
 
 from __future__ import annotations
