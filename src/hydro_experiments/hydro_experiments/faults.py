@@ -715,7 +715,10 @@ _SENSOR_INJECTIONS = ((hi.ROD_POSITION, math.nan), (hi.ROD_POSITION, math.inf),
                       (hi.PRESSURE_A, -math.inf), (hi.PRESSURE_B, math.nan),
                       (hi.PRESSURE_A, math.inf), (hi.ROD_POSITION, -math.inf))
 _COMMAND_INJECTIONS = ((math.nan, 0.0), (0.0, math.inf), (-math.inf, 0.0))
-INJECTION_LEAD_MS = 100  # stamps this far ahead of the newest sample: they arrive first
+# stamps this far ahead of the newest sample the probe saw, so they arrive before the
+# genuine ones: the lockstep graph runs at about 1200 samples/s and the probe can lag it
+# by 100 ms and more on a loaded machine (100 ms let every injection arrive too late)
+INJECTION_LEAD_MS = 500  # < the estimator's max_pending (1000 samples)
 
 
 def _sensor_message(topic: str, ns: int, value: float) -> Any:
