@@ -91,10 +91,8 @@ class ControllerNode(Node):
         self.pub_diag = self.create_publisher(hi.DiagnosticArray, hi.DIAGNOSTICS,
                                               hi.DIAGNOSTICS_QOS)
         qos = hi.input_qos(p["clock"])
-        # serialized (raw) inputs: no message objects on the 1 kHz path (hydro_msgs_py.cdr)
         for topic, callback in ((hi.ESTIMATE, self.on_estimate), (hi.REFERENCE, self.on_reference)):
-            self.create_subscription(JointState, topic,
-                                     hi.dropping_malformed(callback, self.counts), qos, raw=True)
+            hi.subscribe_serialized(self, JointState, topic, callback, qos, self.counts)
         create_housekeeping_timer(self, p["diagnostics_period"], self.publish_diagnostics)
         self.get_logger().info(f"{self.mode} {p['law']} law, K = {self.gains()}")
 

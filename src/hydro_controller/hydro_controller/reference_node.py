@@ -75,9 +75,8 @@ class ReferenceNode(Node):
             self.create_subscription(Clock, hi.CLOCK, self.on_clock, hi.CLOCK_QOS)
         else:
             self.counts: dict[str, int] = {}
-            self.create_subscription(JointState, hi.ROD_POSITION,
-                                     hi.dropping_malformed(self.on_sample, self.counts),
-                                     hi.LATEST_QOS, raw=True)
+            hi.subscribe_serialized(self, JointState, hi.ROD_POSITION, self.on_sample,
+                                    hi.LATEST_QOS, self.counts)
         self.get_logger().info(f"reference {self.reference}")
 
     def publish_at(self, ns: int, t: float) -> None:

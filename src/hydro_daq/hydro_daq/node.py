@@ -140,7 +140,12 @@ from hydro_msgs_py.node_support import (
     spec,
     write_stats_file,
 )
-from hydro_msgs_py.sample_source import MeasurementPublisher, SampleLoop, set_timer_slack_ns
+from hydro_msgs_py.sample_source import (
+    RECENT_LATENCIES,
+    MeasurementPublisher,
+    SampleLoop,
+    set_timer_slack_ns,
+)
 from hydro_plant.params import load_params
 
 PERIOD_NS = hi.SAMPLE_PERIOD_NS
@@ -389,11 +394,9 @@ class DaqNode(LifecycleNode):
                                apply=self._apply if self.lockstep else _ignore,
                                finish=self.finish, duration_ns=0,
                                resend_ns=int(p["resend_timeout"] * 1e9))
-        self.sub_cmd = self.create_subscription(JointState, hi.command_topic(self.mode),
-                                                hi.dropping_malformed(self._on_command,
-                                                                      self.counts),
-                                                hi.input_qos(p["clock"]),
-                                                raw=True)  # serialized: hydro_msgs_py.cdr
+        self.sub_cmd = hi.subscribe_serialized(self, JointState, hi.command_topic(self.mode),
+                                               self._on_command, hi.input_qos(p["clock"]),
+                                               self.counts)
         # last: the card's AI task samples from open() on, and the loop must keep up
         bridge.open()  # outputs safe, enables off (raises DaqError without the driver)
         self.bridge = bridge
@@ -904,7 +907,7 @@ class DaqNode(LifecycleNode):
             sup = bridge.supervisor
             state = sup.state.value
             faults = ", ".join(r.value for r in sup.measurement_faults)
-            values.update(self.stats(recent=1000))  # latency of the last second
+            values.update(self.stats(recent=RECENT_LATENCIES))
             values.update({f"out_{n}_V": f"{v:.4f}" for n, v in bridge.volts.items()})
             values["enable"] = bridge.enabled
             values["outputs_safe"] = bridge.outputs_safe

@@ -100,7 +100,6 @@ class EstimatorNode(Node):
                                               hi.DIAGNOSTICS_QOS)
         read = self.msgs
         qos = hi.input_qos(p["clock"])
-        # serialized (raw) inputs: no message objects on the 1 kHz path (hydro_msgs_py.cdr)
         inputs = ((JointState, hi.ROD_POSITION, lambda m: self.on_channel(
                        m, 0, read.read_rod_position(m))),
                   (FluidPressure, hi.PRESSURE_A, lambda m: self.on_channel(
@@ -109,8 +108,7 @@ class EstimatorNode(Node):
                       m, 2, read.read_pressure(m))),
                   (JointState, hi.command_topic(self.mode), self.on_command))
         for msg_type, topic, callback in inputs:
-            self.create_subscription(msg_type, topic, hi.dropping_malformed(callback, self.counts),
-                                     qos, raw=True)
+            hi.subscribe_serialized(self, msg_type, topic, callback, qos, self.counts)
         create_housekeeping_timer(self, p["diagnostics_period"], self.publish_diagnostics)
         kind = "Kalman filter" if self.mode == "pump" else "unscented Kalman filter"
         self.get_logger().info(f"{self.mode} {kind}, Q diag "

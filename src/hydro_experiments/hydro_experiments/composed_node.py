@@ -24,6 +24,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from hydro_experiments.launch import NODES
 from hydro_msgs_py.node_support import run_nodes
 
 __all__ = ["main", "parse_node_args"]
@@ -37,8 +38,6 @@ def parse_node_args(argv: Sequence[str]) -> tuple[list[tuple[str, str]], list[st
     Raises ``ValueError`` naming the argument that is not ``NAME=MODULE`` of a known
     node module.
     """
-    from hydro_experiments.launch import NODES
-
     argv = list(argv)
     split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
     nodes = []
@@ -56,8 +55,6 @@ def parse_node_args(argv: Sequence[str]) -> tuple[list[tuple[str, str]], list[st
 
 
 def _factory(name: str, module: str) -> Callable[[], Any]:
-    from hydro_experiments.launch import NODES
-
     cls = getattr(importlib.import_module(module), NODES[module][1])
     return lambda: cls(cli_args=["--ros-args", "-r", f"__node:={name}"])
 
@@ -65,9 +62,6 @@ def _factory(name: str, module: str) -> Callable[[], Any]:
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``composed_node`` (``ros2 run hydro_experiments composed_node``)."""
     argv = sys.argv[1:] if args is None else list(args)
-    import os
-    if os.environ.get("SWI"):
-        sys.setswitchinterval(float(os.environ["SWI"]))
     try:
         nodes, ros_args = parse_node_args(argv)
     except ValueError as err:

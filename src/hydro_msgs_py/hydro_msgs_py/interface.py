@@ -75,7 +75,8 @@ __all__ = [
     "ESTIMATE_PRESSURE_A", "ESTIMATE_PRESSURE_B", "SIM_STATE", "DAQ_OUTPUTS", "DIAGNOSTICS",
     "CLOCK_PERIOD_NS", "REFERENCE_LEAD_NS", "HISTORY_DEPTH", "DATA_QOS", "INPUT_QOS", "SUBSCRIBE_QOS", "LATEST_QOS", "CLOCK_QOS", "DIAGNOSTICS_QOS", "input_qos", "FRAME_ID", "SAMPLE_PERIOD_NS",
     "TOPIC_TYPES", "topics_for_mode", "measurement_topics", "command_topic",
-    "stamp_ns", "message_stamp_ns", "joint_arrays", "dropping_malformed", "to_stamp",
+    "stamp_ns", "message_stamp_ns", "joint_arrays", "dropping_malformed",
+    "subscribe_serialized", "to_stamp",
     "Messages", "diagnostics", "OK", "WARN", "ERROR",
 ]
 
@@ -212,6 +213,15 @@ def joint_arrays(msg: Any) -> tuple[Sequence[str], Sequence[float], Sequence[flo
         _ns, names, p, v, e = cdr.decode_joint_state(msg)
         return names, p, v, e
     return msg.name, msg.position, msg.velocity, msg.effort
+
+
+def subscribe_serialized(node: Any, msg_type: Any, topic: str, callback: Callable[[bytes], None],
+                         qos: QoSProfile, counts: dict[str, int]) -> Any:
+    """A control-path subscription that takes the serialized message (``raw=True``: no
+    message object is built) and drops bytes that are not a message of the type
+    (:func:`dropping_malformed`)."""
+    return node.create_subscription(msg_type, topic, dropping_malformed(callback, counts), qos,
+                                    raw=True)
 
 
 def dropping_malformed(callback: Callable[[bytes], None], counts: dict[str, int]

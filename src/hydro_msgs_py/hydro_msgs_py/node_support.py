@@ -428,12 +428,12 @@ def _drain(executor: Any) -> None:
 
 
 def run_nodes(factories: Sequence[Callable[[], Any]], args: Sequence[str] | None = None, *,
-              name: str, executor_kind: str | None = None) -> int:
+              name: str) -> int:
     """:func:`run_node` for several nodes in one process on one executor (a composed
     graph): built in order, spun together, stopped together when any of them calls
     :func:`request_stop` (or on a signal), closed and flushed in reverse order. The
-    executor is ``executor_kind`` or the first node's. Exit status: the first non-zero
-    ``exit_code`` of the nodes, 2 when a node refuses its parameters."""
+    executor is the first node's. Exit status: the first non-zero ``exit_code`` of the
+    nodes, 2 when a node refuses its parameters."""
     use_fastdds_profile()
     try:
         rclpy.init(args=list(args) if args is not None else None,
@@ -451,15 +451,14 @@ def run_nodes(factories: Sequence[Callable[[], Any]], args: Sequence[str] | None
     try:
         for factory in factories:
             nodes.append(factory())
-        executor = make_executor(executor_kind or getattr(nodes[0], "executor_kind", "events"))
+        executor = make_executor(getattr(nodes[0], "executor_kind", "events"))
         for node in nodes:
             executor.add_node(node)
-            node.executor_ref = executor
         # EventsExecutor.spin() does not return on shutdown (seen with rclpy 7.1.6);
         # spin_once with a timeout lets the loop see a stop request.
         # Everything built so far lives until the end: out of the collector's sight, a
-        # full collection no longer walks the modules' objects (it paused a 1 kHz loop
-        # for 70-250 ms).
+        # full collection no longer walks the modules' objects (15-70 ms each, measured
+        # in a composed graph, a pause of the 1 kHz loop).
         gc.collect()
         gc.freeze()
         # the stop request is the loop's only per-event check (rclpy.ok() takes locks;

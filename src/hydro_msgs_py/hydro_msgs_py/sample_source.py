@@ -22,6 +22,7 @@ advances its plant (or writes its outputs) with a command, and ``finish()`` ends
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -37,6 +38,7 @@ from hydro_msgs_py import interface as hi
 __all__ = ["MeasurementPublisher", "SampleLoop", "set_timer_slack_ns"]
 
 PERIOD_NS = hi.SAMPLE_PERIOD_NS
+RECENT_LATENCIES = 1000  # commands (1 s at 1 kHz) the periodic diagnostics' latency covers
 
 
 def set_timer_slack_ns(ns: int) -> None:
@@ -221,12 +223,11 @@ class SampleLoop:
         self.latencies[self.n_latency % self.latencies.size] = now - ns
         self.n_latency += 1
 
-    def begin_realtime(self, delay_s: float = 0.2) -> int:
-        """Fix the stamp of sample 0 on the 1 ms grid, ``delay_s`` from now [ns]."""
+    def begin_realtime(self, delay_s: float = 0.2) -> None:
+        """Fix the stamp of sample 0 on the 1 ms grid, ``delay_s`` from now."""
         self.t0 = (time.time_ns() // PERIOD_NS + int(delay_s * 1000)) * PERIOD_NS
         self.state = "running"
         self.running_since = time.monotonic() + delay_s
-        return self.t0
 
     def answered(self) -> bool:
         """Realtime: the command for the newest sample sent has arrived."""
@@ -266,6 +267,10 @@ class SampleLoop:
         executor there, so the whole loop runs in one thread.
         """
         set_timer_slack_ns(10_000)
+        if wait_until is None:
+            # this thread shares the GIL with the executor's: at the default 5 ms switch
+            # interval a busy callback thread would hold it past this loop's deadline
+            sys.setswitchinterval(1e-4)
         self.begin_realtime(delay_s)
         wait = wait_until or _sleep_until
         k = 0

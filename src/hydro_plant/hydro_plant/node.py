@@ -45,7 +45,7 @@ from hydro_msgs_py.node_support import (
     spec,
     write_stats_file,
 )
-from hydro_msgs_py.sample_source import MeasurementPublisher, SampleLoop
+from hydro_msgs_py.sample_source import RECENT_LATENCIES, MeasurementPublisher, SampleLoop
 from hydro_plant.params import load_params
 from hydro_plant.plant import Plant
 from hydro_plant.sensors import SensorModel
@@ -78,7 +78,6 @@ SPECS = COMMON + (
 # realtime on the executor: housekeeping (diagnostics) runs once the sample's command is
 # in and at least this much time is left before the next sample
 HOUSEKEEPING_SLACK_NS = 500_000
-DIAGNOSTICS_LATENCY_WINDOW = 1000  # commands (1 s at 1 kHz) the diagnostics' latency covers
 
 
 def parse_command(msgs: hi.Messages, mode: str, msg: JointState | bytes) -> np.ndarray | None:
@@ -120,12 +119,11 @@ class PlantNode(Node):
         self.loop = SampleLoop(lockstep=self.lockstep, send=self.send, apply=self.plant.step,
                                finish=self.finish, duration_ns=int(round(p["duration"] * 1e9)),
                                resend_ns=int(p["resend_timeout"] * 1e9))
-        self.sub_cmd = self.create_subscription(
-            JointState, hi.command_topic(self.mode),
-            hi.dropping_malformed(lambda m: self.loop.on_command(
-                hi.message_stamp_ns(m), parse_command(self.msgs, self.mode, m)),
-                self.loop.counts),
-            hi.input_qos(p["clock"]), raw=True)
+        self.sub_cmd = hi.subscribe_serialized(
+            self, JointState, hi.command_topic(self.mode),
+            lambda m: self.loop.on_command(hi.message_stamp_ns(m),
+                                           parse_command(self.msgs, self.mode, m)),
+            hi.input_qos(p["clock"]), self.loop.counts)
         self.started = time.monotonic()
         self._thread: threading.Thread | None = None
         self.realtime_loop = p["realtime_loop"]
@@ -154,11 +152,11 @@ class PlantNode(Node):
                     and self.out.subscribers() >= self.expected_subscribers):
                 if self.lockstep:
                     loop.start()
-                elif self.realtime_loop in ("executor", "poll"):
-                    loop.state = "starting"
-                    drive_executor(self._drive_realtime)
+                    return
+                loop.state = "starting"
+                if self.realtime_loop in ("executor", "poll"):
+                    drive_executor(self._drive_realtime)  # begins at the next spin
                 else:
-                    loop.state = "starting"
                     self._thread = threading.Thread(target=loop.run_realtime,
                                                     name="plant-1kHz", daemon=True)
                     self._thread.start()
@@ -174,8 +172,8 @@ class PlantNode(Node):
     def _drive_realtime(self, spin_once: Any, stopped: Any) -> None:
         """``realtime_loop: executor`` or ``poll``: the 1 kHz loop in the executor's
         thread; the graph's callbacks run while it waits for the next sample. ``poll``
-        never blocks: a vCPU that idles between samples runs the next sample's chain
-        about 1.5x slower (woken cold; measured in ``hydro bench``)."""
+        never blocks: a vCPU that idles between samples ran the next sample's chain
+        about 1.5x slower (woken cold; p50 530-655 against 350-400 us in 10 s runs)."""
         loop = self.loop
         poll = self.realtime_loop == "poll"
 
@@ -197,7 +195,7 @@ class PlantNode(Node):
     def publish_diagnostics(self) -> None:
         state = self.loop.state
         level = hi.OK if state in ("running", "done") else hi.WARN
-        values = self.stats(recent=DIAGNOSTICS_LATENCY_WINDOW)
+        values = self.stats(recent=RECENT_LATENCIES)
         values["sim_time_s"] = self.loop.k * hi.SAMPLE_PERIOD_NS * 1e-9
         self.pub_diag.publish(hi.diagnostics(
             self.get_clock().now().nanoseconds, "hydro/plant", level, state, values,
