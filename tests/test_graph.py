@@ -3,6 +3,7 @@ bad parameters, shutdown, and no DDS traffic off this host."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -18,6 +19,7 @@ from hydro_experiments.launch import launch
 from hydro_experiments.records import records_from_bag
 from hydro_experiments.runconfig import run_config
 from hydro_experiments.simulate import simulate
+from hydro_msgs_py import interface as hi
 
 pytestmark = pytest.mark.graph
 
@@ -42,17 +44,60 @@ def test_lockstep_graph_equals_the_offline_simulator(tmp_path, ros_domain, mode,
     assert set(result.exit_codes) == ({"graph", "recorder"} if composed else
                                       {"plant", "estimator", "controller", "reference",
                                        "recorder"})
+    _assert_equals_offline(config, result, graph)
+
+
+def _assert_equals_offline(config, result, graph) -> None:
     offline = simulate(config)
     n = len(offline["t"])
     assert result.plant_stats["samples"] == n
     resends = result.plant_stats["resends"]
     for topic, report in graph["meta"]["stamps"].items():
         assert report["missing"] == 0, topic
-        assert report["duplicates"] <= resends, topic  # a resent sample, received twice
+        assert report["duplicates"] <= hi.duplicates_allowed(topic, resends), topic
     rms = np.sqrt(np.mean((graph["x"][:n] - offline["x"]) ** 2))
     assert rms < 1e-6  # [m]: the issue's bound is 1 um
     np.testing.assert_array_equal(graph["x_meas"][:n], offline["x_meas"])  # same noise
     assert np.sqrt(np.mean((graph["x_hat"][:n] - offline["x_hat"]) ** 2)) < 1e-9
+
+
+def test_lockstep_graph_with_resent_samples_equals_the_offline_simulator(
+        tmp_path, ros_domain, monkeypatch) -> None:
+    """The controller is frozen (SIGSTOP) for 0.8 s of every 1.2 s, longer than the
+    plant's 0.5 s resend timeout: the plant resends, the nodes pass the resends on, the
+    reference sends its lead window again, and the data still equal the offline run."""
+    import threading
+
+    from hydro_experiments import launch as launch_module
+
+    original = launch_module.Graph.start
+    done = threading.Event()
+    freezes = []
+
+    def freeze_controller(pid: int) -> None:
+        with contextlib.suppress(ProcessLookupError):  # the run ended
+            while not done.wait(0.4):
+                try:
+                    os.kill(pid, signal.SIGSTOP)
+                    freezes.append(pid)
+                    done.wait(0.8)
+                finally:
+                    os.kill(pid, signal.SIGCONT)
+
+    def start_and_freeze(self):
+        original(self)
+        threading.Thread(target=freeze_controller, args=(self.procs["controller"].pid,),
+                         daemon=True).start()
+
+    monkeypatch.setattr(launch_module.Graph, "start", start_and_freeze)
+    config = run_config(mode="pump", reference="chirp", duration=3.0, seed=5)
+    try:
+        result = launch(config, record=tmp_path / "bag", workdir=tmp_path / "w", timeout=120)
+    finally:
+        done.set()
+    assert result.ok, result.message
+    assert freezes and result.plant_stats["resends"] >= 1
+    _assert_equals_offline(config, result, records_from_bag(tmp_path / "bag"))
 
 
 def test_two_lockstep_runs_give_identical_data(tmp_path, ros_domain) -> None:

@@ -1517,11 +1517,8 @@ def two_domains(ctx: Context, c: Checks) -> str:
         resends = int(result.plant_stats.get("resends", 0))
         stamps = rec["meta"]["stamps"]
         missing = {t: r["missing"] for t, r in stamps.items() if r["missing"]}
-        # a resent sample is recorded again; the reference node sends its whole lead
-        # window again on a resent /clock tick (reference_node)
-        window = hi.REFERENCE_LEAD_NS // hi.SAMPLE_PERIOD_NS + 1
-        allowed = {t: resends * (window if t == hi.REFERENCE else 1) for t in stamps}
-        dups = {t: r["duplicates"] for t, r in stamps.items() if r["duplicates"] > allowed[t]}
+        dups = {t: r["duplicates"] for t, r in stamps.items()
+                if r["duplicates"] > hi.duplicates_allowed(t, resends)}
         c.check(not missing and not dups, f"{mode}: every sample on every topic, gap-free "
                                           f"(missing {missing}, duplicates {dups})")
         offline = simulate(config, progress=False)

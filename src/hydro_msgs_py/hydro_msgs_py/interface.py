@@ -73,7 +73,7 @@ __all__ = [
     "CLOCK", "ROD_POSITION", "PRESSURE_A", "PRESSURE_B", "PRESSURE_SUPPLY", "PUMP_SPEED",
     "SPOOL_POSITION", "PUMP_COMMAND", "SPOOL_COMMAND", "REFERENCE", "ESTIMATE",
     "ESTIMATE_PRESSURE_A", "ESTIMATE_PRESSURE_B", "SIM_STATE", "DAQ_OUTPUTS", "DIAGNOSTICS",
-    "CLOCK_PERIOD_NS", "REFERENCE_LEAD_NS", "HISTORY_DEPTH", "DATA_QOS", "INPUT_QOS", "SUBSCRIBE_QOS", "LATEST_QOS", "CLOCK_QOS", "DIAGNOSTICS_QOS", "input_qos", "FRAME_ID", "SAMPLE_PERIOD_NS",
+    "CLOCK_PERIOD_NS", "REFERENCE_LEAD_NS", "duplicates_allowed", "HISTORY_DEPTH", "DATA_QOS", "INPUT_QOS", "SUBSCRIBE_QOS", "LATEST_QOS", "CLOCK_QOS", "DIAGNOSTICS_QOS", "input_qos", "FRAME_ID", "SAMPLE_PERIOD_NS",
     "TOPIC_TYPES", "topics_for_mode", "measurement_topics", "command_topic",
     "stamp_ns", "message_stamp_ns", "joint_arrays", "dropping_malformed",
     "subscribe_serialized", "to_stamp",
@@ -107,6 +107,14 @@ FRAME_ID = "cylinder"
 SAMPLE_PERIOD_NS = 1_000_000  # 1 kHz, the thesis' RTWT rate
 CLOCK_PERIOD_NS = 10_000_000  # lockstep /clock every 10 ms of sim time
 REFERENCE_LEAD_NS = 200_000_000  # lockstep: references published this far ahead
+
+
+def duplicates_allowed(topic: str, resends: int) -> int:
+    """Lockstep: how many repeated stamps a recording of ``topic`` may hold after the
+    plant resent ``resends`` samples. A resent sample is passed on once more by every
+    node; the reference node sends its whole lead window again on a resent /clock tick."""
+    window = REFERENCE_LEAD_NS // SAMPLE_PERIOD_NS + 1 if topic == REFERENCE else 1
+    return resends * window
 
 # Control data: reliable (lockstep must not lose a sample), a history deep enough for a
 # recorder to fall behind by 5 s without losing data, and kept for late joiners
