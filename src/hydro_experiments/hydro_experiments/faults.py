@@ -591,10 +591,13 @@ def controller_killed_realtime(ctx: Context, c: Checks) -> str:
 # ------------------------------------------------------------------ 3: the bridge restarted
 RESTART_REFERENCE_M = 0.055  # the stand-in's reference; the simulated rod starts at 50 mm
 TRACK_TOLERANCE_MM = 0.5
-# Realtime scenarios whose subject is not the watchdog run the bridge with a 100 ms one:
+# Realtime scenarios whose subject is not the watchdog run the bridge with a 500 ms one:
 # on the 2-core machine a stand-in process is sometimes descheduled for 20 ms, and that
-# trip (which controller_killed_realtime measures) would end the scenario early.
-REALTIME_WATCHDOG_S = 0.1
+# trip (which controller_killed_realtime measures) would end the scenario early. 100 ms
+# were not enough once: the stand-in stalled while `hydro daq arm` started (a Python
+# process importing rclpy takes a core for about a second) and the re-armed bridge
+# tripped after 42 commands.
+REALTIME_WATCHDOG_S = 0.5
 
 
 @scenario("daq_restarted",
