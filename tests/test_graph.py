@@ -3,7 +3,6 @@ bad parameters, shutdown, and no DDS traffic off this host."""
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import signal
@@ -13,7 +12,7 @@ import time
 
 import numpy as np
 import pytest
-from support.graph import RtpsCapture, run_node_expecting_exit
+from support.graph import RtpsCapture, node_command, run_node_expecting_exit
 
 from hydro_experiments.launch import launch
 from hydro_experiments.records import records_from_bag
@@ -74,19 +73,20 @@ def test_lockstep_graph_with_resent_samples_equals_the_offline_simulator(
     done = threading.Event()
     freezes = []
 
-    def freeze_controller(pid: int) -> None:
-        with contextlib.suppress(ProcessLookupError):  # the run ended
-            while not done.wait(0.4):
-                try:
-                    os.kill(pid, signal.SIGSTOP)
-                    freezes.append(pid)
-                    done.wait(0.8)
-                finally:
-                    os.kill(pid, signal.SIGCONT)
+    def freeze_controller(proc: subprocess.Popen) -> None:
+        # Popen.send_signal does nothing once the process has been waited for (its pid may
+        # be another process' by then)
+        while not done.wait(0.4) and proc.poll() is None:
+            try:
+                proc.send_signal(signal.SIGSTOP)
+                freezes.append(proc.pid)
+                done.wait(0.8)
+            finally:
+                proc.send_signal(signal.SIGCONT)
 
     def start_and_freeze(self):
         original(self)
-        threading.Thread(target=freeze_controller, args=(self.procs["controller"].pid,),
+        threading.Thread(target=freeze_controller, args=(self.procs["controller"],),
                          daemon=True).start()
 
     monkeypatch.setattr(launch_module.Graph, "start", start_and_freeze)
@@ -198,6 +198,53 @@ def test_launch_fails_when_a_node_dies(tmp_path, ros_domain) -> None:
     assert "estimator exited early" in result.message
     assert time.monotonic() - t0 < 30  # noticed, not waited out
     assert all(code is not None for code in result.exit_codes.values())  # all stopped
+
+
+def test_a_node_prints_its_stacks_on_the_dump_signal_and_runs_on(tmp_path, ros_domain) -> None:
+    from hydro_msgs_py.node_support import STACK_DUMP_SIGNAL
+
+    log = tmp_path / "reference.log"
+    with open(log, "wb") as out:  # lockstep, no /clock: it waits, spinning
+        proc = subprocess.Popen(node_command("hydro_controller.reference_node"), stdout=out,
+                                stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        time.sleep(4.0)  # up and spinning
+        proc.send_signal(STACK_DUMP_SIGNAL)
+        time.sleep(0.5)
+        assert proc.poll() is None  # a dump, not an exit
+        text = log.read_text(encoding="utf-8", errors="replace")
+        assert "most recent call first" in text and "node_support.py" in text, text
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=5)
+
+
+def test_stopping_a_process_that_ignores_sigint_dumps_its_stacks_then_kills_it() -> None:
+    from hydro_experiments.launch import stop_processes
+
+    code = ("import faulthandler, signal, time\n"
+            "from hydro_msgs_py.node_support import STACK_DUMP_SIGNAL\n"
+            "signal.signal(signal.SIGINT, signal.SIG_IGN)\n"
+            "faulthandler.register(STACK_DUMP_SIGNAL)\n"
+            "print('ready', flush=True)\n"
+            "time.sleep(60)\n")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline() == "ready\n"
+        t0 = time.monotonic()
+        stop_processes([proc], timeout=0.5)
+        assert time.monotonic() - t0 < 5.0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=5)
+    assert proc.returncode == -signal.SIGKILL
+    err = proc.stderr.read()
+    assert "most recent call first" in err and 'File "<string>", line 6' in err, err  # sleep
 
 
 def test_ctrl_c_stops_the_whole_graph(tmp_path, ros_domain) -> None:

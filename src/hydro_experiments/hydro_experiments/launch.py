@@ -16,6 +16,7 @@ or the run does not finish in time; Ctrl-C stops everything cleanly.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -54,6 +55,7 @@ EXECUTABLES = {module: exe for module, (exe, _cls) in NODES.items()}
 SOURCES = ("sim", "daq-sim", "daq")
 COMPOSED = "graph"  #: the process of a composed launch that runs the source and control nodes
 STOP_TIMEOUT = 10.0  # [s] after SIGINT, before SIGKILL
+STACK_DUMP_WAIT_S = 0.5  # [s] for a node that did not stop to write its stacks
 
 
 class LaunchError(HydroError):
@@ -170,7 +172,8 @@ def write_params(nodes: list[NodeSpec], path: Path) -> Path:
 
 
 def stop_processes(procs: list[subprocess.Popen], *, timeout: float = STOP_TIMEOUT) -> None:
-    """SIGINT to every running process, wait up to ``timeout`` in all, SIGKILL the rest."""
+    """SIGINT to every running process, wait up to ``timeout`` in all, SIGKILL the rest
+    (a node first prints its threads' stacks into its log: ``STACK_DUMP_SIGNAL``)."""
     for p in procs:
         if p.poll() is None:
             try:
@@ -182,6 +185,11 @@ def stop_processes(procs: list[subprocess.Popen], *, timeout: float = STOP_TIMEO
         try:
             p.wait(timeout=max(0.0, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
+            from hydro_msgs_py.node_support import STACK_DUMP_SIGNAL  # rclpy: only here
+
+            p.send_signal(STACK_DUMP_SIGNAL)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                p.wait(timeout=STACK_DUMP_WAIT_S)
             p.kill()
             p.wait(timeout=5)
 

@@ -13,6 +13,7 @@ status (2 for a bad parameter, also for a ROS ``--params-file`` rcl cannot parse
 
 from __future__ import annotations
 
+import faulthandler
 import gc
 import json
 import math
@@ -348,6 +349,10 @@ def make_executor(kind: str) -> Any:
 
 _STOP = threading.Event()
 FLUSH_TIMEOUT_S = 2.0  # how long a stopping node waits for its last messages to be acked
+# SIGUSR1 prints every thread's Python stack to stderr (the node's log), also while the
+# main thread is blocked in C code, where a Python signal handler cannot run: a launch
+# sends it to a node that did not stop after SIGINT, before SIGKILL.
+STACK_DUMP_SIGNAL = signal.SIGUSR1
 
 
 _DRIVERS: list[Callable[[Callable[[float], None], Callable[[], bool]], None]] = []
@@ -446,6 +451,7 @@ def run_nodes(factories: Sequence[Callable[[], Any]], args: Sequence[str] | None
         return 2
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _on_signal)
+    faulthandler.register(STACK_DUMP_SIGNAL, all_threads=True)
     nodes: list[Any] = []
     interrupted = False
     try:
