@@ -1086,7 +1086,9 @@ def command_flood(ctx: Context, c: Checks) -> str:
 
 
 # ------------------------------------------------------------------ 7, 8: sensor faults
-FAULT_TIME_S = 0.6
+# [s] of sample time: the probe (volatile, matched after the graph has started) must see
+# commanded outputs before the fault; at 0.6 s it once matched too late on 2 cores
+FAULT_TIME_S = 2.0
 
 
 def _sensor_fault(ctx: Context, c: Checks, fault: str, reason: str, *, rearm: bool) -> str:

@@ -1,7 +1,8 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
-  Fast DDS profile of the hydro-servo graph (loaded by every hydro-servo node through
-  FASTDDS_DEFAULT_PROFILES_FILE unless that is set already).
+  Fast DDS profile of the hydro-servo graph (loaded by every hydro-servo process through
+  FASTRTPS_DEFAULT_PROFILES_FILE, the name Fast DDS 2.x reads, and
+  FASTDDS_DEFAULT_PROFILES_FILE, Fast DDS 3's, unless either is set already).
 
   * Shared memory with room for bursts: the default port queue (512 messages) of a
     reader that falls behind by a few tens of milliseconds overflows at 12 messages per
