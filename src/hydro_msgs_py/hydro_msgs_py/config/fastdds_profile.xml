@@ -4,11 +4,9 @@
   FASTRTPS_DEFAULT_PROFILES_FILE, the name Fast DDS 2.x reads, and
   FASTDDS_DEFAULT_PROFILES_FILE, Fast DDS 3's, unless either is set already).
 
-  * Shared memory with a 16 MiB segment (default 512 KiB) for the writers' bursts. The
-    port queue stays at its default (512 messages): at 16384 a 10 kHz command flood
-    reached the DAQ bridge in full and its 1 kHz loop fell behind (command_flood failed
-    4 of 4 runs, 2 of 5 at 512, 2 of 6 without this profile). A reliable sample lost to
-    a full queue is repaired at the next heartbeat.
+  * Shared memory with room for bursts: the default port queue (512 messages) of a
+    reader that falls behind by a few tens of milliseconds overflows at 12 messages per
+    1 ms sample, and the lost samples would only be repaired at the next heartbeat.
   * UDP on the loopback interface only (discovery and anything not on shared memory):
     with this profile no DDS packet leaves the host, whatever the discovery range says.
   * Reliable writers send a heartbeat every 50 ms, so a sample a reader missed is
@@ -21,6 +19,7 @@
         <transport_id>hydro_shm</transport_id>
         <type>SHM</type>
         <segment_size>16777216</segment_size>
+        <port_queue_capacity>16384</port_queue_capacity>
       </transport_descriptor>
       <transport_descriptor>
         <transport_id>hydro_udp_loopback</transport_id>
