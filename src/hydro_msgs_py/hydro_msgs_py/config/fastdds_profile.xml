@@ -6,7 +6,10 @@
 
   * Shared memory with room for bursts: the default port queue (512 messages) of a
     reader that falls behind by a few tens of milliseconds overflows at 12 messages per
-    1 ms sample, and the lost samples would only be repaired at the next heartbeat.
+    1 ms sample, and the lost samples would only be repaired at the next heartbeat. (At
+    512, with 50 ms heartbeats, `make test` used a quarter more CPU time and 3 timing
+    tests failed; at 16384 the command_flood scenario is marginal: the whole 10 kHz
+    flood reaches the DAQ bridge.)
   * UDP on the loopback interface only (discovery and anything not on shared memory):
     with this profile no DDS packet leaves the host, whatever the discovery range says.
   * Reliable writers send a heartbeat every 50 ms, so a sample a reader missed is
