@@ -98,12 +98,14 @@ def test_a_replayed_bag_drives_the_estimator_to_the_live_estimates(tmp_path: Pat
                                                                    mode: str) -> None:
     command = hi.command_topic(mode)
     bag, work = tmp_path / "bag", tmp_path / "live"
-    result = launch(run_config(mode=mode, reference="step", duration=0.5, seed=2),
+    # 2 s, not 0.5: a run of 0.4 s wall ended once before the recorder had matched the
+    # estimator's and controller's writers (nothing of theirs in the bag)
+    result = launch(run_config(mode=mode, reference="step", duration=2.0, seed=2),
                     clock="lockstep", record=bag, workdir=work)
     assert result.ok, result.message
     recorded = _recorded(bag, {**INPUTS, command: JointState, hi.ESTIMATE: JointState})
     stamps = sorted(recorded[hi.ROD_POSITION])
-    assert len(stamps) >= 500 and stamps == sorted(recorded[hi.ESTIMATE])
+    assert len(stamps) >= 2000 and stamps == sorted(recorded[hi.ESTIMATE])
     params = work / "params.yaml"
     assert params.is_file()
 
