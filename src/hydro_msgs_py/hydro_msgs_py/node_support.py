@@ -53,18 +53,18 @@ IGNORED = ("use_sim_time", "start_type_description_service")
 FASTDDS_PROFILE = Path(__file__).with_name("config") / "fastdds_profile.xml"
 
 
-# Fast DDS 2.x (Jazzy) reads the first name only, Fast DDS 3 the second.
-FASTDDS_PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
-
-
 def use_fastdds_profile() -> None:
-    """Make Fast DDS load the project's profile (``config/fastdds_profile.xml``: shared
-    memory sized for 1 kHz bursts, UDP on loopback only, 50 ms heartbeats) unless the
-    user set a profiles file already (either of ``FASTDDS_PROFILE_VARIABLES``). Call
-    before :func:`rclpy.init`."""
-    if not any(v in os.environ for v in FASTDDS_PROFILE_VARIABLES) and FASTDDS_PROFILE.is_file():
-        for variable in FASTDDS_PROFILE_VARIABLES:
-            os.environ[variable] = str(FASTDDS_PROFILE)
+    """Point ``FASTDDS_DEFAULT_PROFILES_FILE`` at the project's profile
+    (``config/fastdds_profile.xml``: shared memory sized for 1 kHz bursts, UDP on loopback
+    only, 50 ms heartbeats) unless the user set it already. Call before :func:`rclpy.init`.
+
+    NOTE: Jazzy's Fast DDS 2.14 reads ``FASTRTPS_DEFAULT_PROFILES_FILE`` only, so on
+    Jazzy the profile is NOT loaded and the processes run on Fast DDS' defaults. Loading
+    it was tried (2026-12-15): acks at exit went from up to 3 s to under 50 ms, but the
+    lockstep DAQ watchdog's safe outputs then reached the observer 1 s late in 2 of 3
+    full test runs (not understood), so it stays off until that is explained."""
+    if "FASTDDS_DEFAULT_PROFILES_FILE" not in os.environ and FASTDDS_PROFILE.is_file():
+        os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = str(FASTDDS_PROFILE)
 PARAMS_FILE = "params_file"  #: the rig parameter file of COMMON
 ROS_PARAMS_FILE_FORM = ("a YAML file of the form `<node name or /**>: {ros__parameters: "
                         "{<name>: <value>, ...}}`, as the params.yaml of `hydro launch --workdir DIR`")

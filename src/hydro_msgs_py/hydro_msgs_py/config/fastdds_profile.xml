@@ -1,8 +1,9 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
-  Fast DDS profile of the hydro-servo graph (loaded by every hydro-servo process through
-  FASTRTPS_DEFAULT_PROFILES_FILE, the name Fast DDS 2.x reads, and
-  FASTDDS_DEFAULT_PROFILES_FILE, Fast DDS 3's, unless either is set already).
+  Fast DDS profile of the hydro-servo graph, named by FASTDDS_DEFAULT_PROFILES_FILE in
+  every hydro-servo process unless that is set already. Jazzy's Fast DDS 2.x reads
+  FASTRTPS_DEFAULT_PROFILES_FILE only, so there this profile is NOT loaded (see
+  hydro_msgs_py.node_support.use_fastdds_profile).
 
   * Shared memory with room for bursts: the default port queue (512 messages) of a
     reader that falls behind by a few tens of milliseconds overflows at 12 messages per
