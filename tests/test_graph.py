@@ -8,12 +8,14 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
 import pytest
 from support.graph import RtpsCapture, node_command, run_node_expecting_exit
 
+from hydro_experiments import launch as launch_module
 from hydro_experiments.launch import launch
 from hydro_experiments.records import records_from_bag
 from hydro_experiments.runconfig import run_config
@@ -60,22 +62,30 @@ def _assert_equals_offline(config, result, graph) -> None:
     assert np.sqrt(np.mean((graph["x_hat"][:n] - offline["x_hat"]) ** 2)) < 1e-9
 
 
+def _after_start(monkeypatch, action) -> None:
+    """Call ``action(procs)`` (name -> Popen) in a thread as soon as a launch has started
+    its processes."""
+    original = launch_module.Graph.start
+
+    def start(self):
+        original(self)
+        threading.Thread(target=action, args=(self.procs,), daemon=True).start()
+
+    monkeypatch.setattr(launch_module.Graph, "start", start)
+
+
 def test_lockstep_graph_with_resent_samples_equals_the_offline_simulator(
         tmp_path, ros_domain, monkeypatch) -> None:
     """The controller is frozen (SIGSTOP) for 0.8 s of every 1.2 s, longer than the
     plant's 0.5 s resend timeout: the plant resends, the nodes pass the resends on, the
     reference sends its lead window again, and the data still equal the offline run."""
-    import threading
-
-    from hydro_experiments import launch as launch_module
-
-    original = launch_module.Graph.start
     done = threading.Event()
     freezes = []
 
-    def freeze_controller(proc: subprocess.Popen) -> None:
+    def freeze_controller(procs: dict[str, subprocess.Popen]) -> None:
         # Popen.send_signal does nothing once the process has been waited for (its pid may
         # be another process' by then)
+        proc = procs["controller"]
         while not done.wait(0.4) and proc.poll() is None:
             try:
                 proc.send_signal(signal.SIGSTOP)
@@ -84,12 +94,7 @@ def test_lockstep_graph_with_resent_samples_equals_the_offline_simulator(
             finally:
                 proc.send_signal(signal.SIGCONT)
 
-    def start_and_freeze(self):
-        original(self)
-        threading.Thread(target=freeze_controller, args=(self.procs["controller"],),
-                         daemon=True).start()
-
-    monkeypatch.setattr(launch_module.Graph, "start", start_and_freeze)
+    _after_start(monkeypatch, freeze_controller)
     config = run_config(mode="pump", reference="chirp", duration=3.0, seed=5)
     try:
         result = launch(config, record=tmp_path / "bag", workdir=tmp_path / "w", timeout=120)
@@ -173,26 +178,18 @@ def test_node_refuses_a_params_file_that_is_not_yaml(tmp_path, ros_domain) -> No
     assert "is not valid YAML" in result.stderr
 
 
-def test_launch_fails_when_a_node_dies(tmp_path, ros_domain) -> None:
+def test_launch_fails_when_a_node_dies(tmp_path, ros_domain, monkeypatch) -> None:
     config = run_config(mode="pump", reference="sine", duration=30.0)
-    import threading
-
-    from hydro_experiments import launch as launch_module
-
     killed = {}
-    original = launch_module.Graph.start
 
-    def start_and_kill_estimator(self):  # the estimator dies 2 s into the run
-        original(self)
-        pid = self.procs["estimator"].pid
-        threading.Timer(4.0, lambda: (os.kill(pid, signal.SIGKILL), killed.setdefault("pid", pid))).start()
+    def kill_estimator(procs: dict[str, subprocess.Popen]) -> None:  # 2 s into the run
+        time.sleep(4.0)
+        procs["estimator"].send_signal(signal.SIGKILL)
+        killed["pid"] = procs["estimator"].pid
 
-    launch_module.Graph.start = start_and_kill_estimator
-    try:
-        t0 = time.monotonic()
-        result = launch(config, workdir=tmp_path / "w", timeout=40)
-    finally:
-        launch_module.Graph.start = original
+    _after_start(monkeypatch, kill_estimator)
+    t0 = time.monotonic()
+    result = launch(config, workdir=tmp_path / "w", timeout=40)
     assert "pid" in killed
     assert not result.ok
     assert "estimator exited early" in result.message
