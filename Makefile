@@ -16,9 +16,7 @@ demo: bootstrap
 	$(HYDRO) experiment compare --out $(REPORT)
 
 test: bootstrap
-	@.venv/bin/python -m pytest $(PYTEST_ARGS); rc=$$?; \
-	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; \
-	exit $$rc
+	@scripts/test $(PYTEST_ARGS)
 
 bench: bootstrap
 	$(HYDRO) bench

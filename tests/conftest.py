@@ -16,11 +16,9 @@ from collections.abc import Iterator
 import pytest
 
 from hydro_experiments.domains import lease_domain
-from hydro_msgs_py.node_support import use_fastdds_profile
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_STATIC_PEERS", None)
-use_fastdds_profile()  # this process and every child use the nodes' Fast DDS profile
 
 _SESSION_LEASE = lease_domain()  # held for the whole run
 os.environ["ROS_DOMAIN_ID"] = str(_SESSION_LEASE.domain)

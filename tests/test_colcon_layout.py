@@ -15,7 +15,8 @@ EXECUTABLES = {
     "hydro_estimator": ["estimator_node"],
     "hydro_controller": ["controller_node", "reference_node"],
     "hydro_daq": ["daq_node"],
-    "hydro_experiments": ["recorder_node", "player_node", "composed_node", "hydro"],
+    "hydro_bag": ["recorder_node", "player_node"],
+    "hydro_experiments": ["composed_node", "hydro", "foxglove_node"],
 }
 
 
@@ -52,3 +53,8 @@ def test_installed_command_runs_from_the_install_space(install_dir: Path) -> Non
                             cwd=install_dir)
     assert result.returncode == 0, result.stderr
     assert "displacement_mm3_per_rev" in result.stdout
+
+
+def test_foxglove_layout_is_installed_as_data(install_dir: Path) -> None:
+    layout = install_dir / "hydro_experiments" / "share" / "hydro_experiments" / "foxglove"
+    assert (layout / "hydro_layout.json").is_file()

@@ -10,7 +10,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
     ],
-    install_requires=['setuptools', 'numpy', 'scipy', 'hydro_plant'],
+    install_requires=['setuptools', 'numpy', 'scipy', 'hydro_plant', 'hydro_msgs_py'],
     zip_safe=True,
     maintainer='hydro-servo developers',
     maintainer_email='hydro-servo@example.org',

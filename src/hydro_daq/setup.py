@@ -14,7 +14,7 @@ setup(
         ('share/' + package_name + '/config', glob('hydro_daq/config/*.yaml')),
     ],
     package_data={package_name: ['config/*.yaml']},
-    install_requires=['setuptools', 'numpy', 'pyyaml', 'hydro_plant', 'nidaqmx'],
+    install_requires=['setuptools', 'numpy', 'pyyaml', 'hydro_plant', 'hydro_msgs_py', 'nidaqmx'],
     zip_safe=False,
     maintainer='hydro-servo developers',
     maintainer_email='hydro-servo@example.org',

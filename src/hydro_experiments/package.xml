@@ -3,7 +3,7 @@
 <package format="3">
   <name>hydro_experiments</name>
   <version>0.1.0</version>
-  <description>hydro-servo bring-up and results: offline simulator, launching the graph, recording and replay of rosbag2 bags, experiments, analysis, reports and the hydro command line.</description>
+  <description>hydro-servo bring-up and the work on top of the graph: offline simulator, run configuration, launch (separate and composed), experiments, the fault campaign, the benchmark and the hydro command line.</description>
   <maintainer email="hydro-servo@example.org">hydro-servo developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -13,6 +13,8 @@
   <exec_depend>hydro_estimator</exec_depend>
   <exec_depend>hydro_controller</exec_depend>
   <exec_depend>hydro_daq</exec_depend>
+  <exec_depend>hydro_bag</exec_depend>
+  <exec_depend>hydro_analysis</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
@@ -23,6 +25,7 @@
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-rosbags</exec_depend>
+  <exec_depend>foxglove-sdk-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

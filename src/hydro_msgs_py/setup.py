@@ -9,7 +9,6 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', ['hydro_msgs_py/config/fastdds_profile.xml']),
     ],
     package_data={package_name: ['config/*.xml']},
     install_requires=['setuptools', 'numpy'],

@@ -19,10 +19,10 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import signal
 
 from hydro_plant.errors import DesignError
 from hydro_plant.linear import (
@@ -42,6 +42,9 @@ from hydro_plant.linear import (
     valve_velocity_tf_3rd,
 )
 from hydro_plant.params import RigParams
+
+if TYPE_CHECKING:  # scipy.signal (1-2 s to import) loads with the first design
+    from scipy import signal
 
 __all__ = [
     "FAST_POLES",
@@ -88,6 +91,7 @@ def validate_poles(poles: Sequence[complex]) -> NDArray[np.complex128]:
 
 def place(A: Array, B: Array, poles: Sequence[complex]) -> Array:
     """Gain ``K`` (1, n) with ``eig(A - B K) = poles``, by :func:`scipy.signal.place_poles`."""
+    from scipy import signal
     p = validate_poles(poles)
     ctrb = np.hstack([np.linalg.matrix_power(A, i) @ B for i in range(A.shape[0])])
     if np.linalg.matrix_rank(ctrb) < A.shape[0]:  # (4.29)-(4.30)
@@ -112,6 +116,7 @@ class DirectionDesign:
 def _direction(A: Array, B: Array, poles: Sequence[complex],
                sample_time: float | None = None) -> DirectionDesign:
     """Gain on (A, B); with ``sample_time`` for the ZOH-sampled loop (poles exp(p dt))."""
+    from scipy import signal
     if sample_time is None:
         K = place(A, B, poles)
         return DirectionDesign(A=A, B=B, K=K, closed_loop_poles=np.linalg.eigvals(A - B @ K))
@@ -126,11 +131,17 @@ def _direction(A: Array, B: Array, poles: Sequence[complex],
 
 
 @dataclass(frozen=True)
-class PumpDesign:
-    """The pump drive's design: one gain vector (section 4.3)."""
+class _Design:
+    """What a drive's design places: the poles [rad/s] for a bandwidth [Hz] (4.37)."""
 
     bandwidth_hz: float
     desired_poles: NDArray[np.complex128]
+
+
+@dataclass(frozen=True)
+class PumpDesign(_Design):
+    """The pump drive's design: one gain vector (section 4.3)."""
+
     feedback: DirectionDesign
     analysis: PumpAnalysis
     velocity_tf_3rd: signal.TransferFunction  #: Eq. (3.48)
@@ -142,11 +153,9 @@ class PumpDesign:
 
 
 @dataclass(frozen=True)
-class ValveDesign:
+class ValveDesign(_Design):
     """The valve drive's design: gains for extension and retraction (section 4.4)."""
 
-    bandwidth_hz: float
-    desired_poles: NDArray[np.complex128]
     coefficients: ValveCoefficients
     extension: DirectionDesign
     retraction: DirectionDesign

@@ -38,6 +38,7 @@ from hydro_controller.design import (
     design_pump,
     design_valve,
 )
+from hydro_msgs_py.units import rpm_to_rev_s
 from hydro_plant.errors import ParameterError
 from hydro_plant.linear import pump_offset_speeds
 from hydro_plant.params import RigParams
@@ -166,14 +167,35 @@ class PumpLaw:
         self.n1o, self.n2o = pump_offset_speeds(params, config.p_sum, p_static=self.p_static)
         # the pumps' limit, or the servo drives' command span (+-10 V) when that is smaller
         pc = params.pump_circuit
-        self.max_speed = min(pc.max_speed_rpm, pc.drive_command_rpm_per_V * DRIVE_SPAN_V) / 60.0
-        self.volt_to_speed = params.pump_circuit.drive_command_rpm_per_V / 60.0
+        self.max_speed = rpm_to_rev_s(min(pc.max_speed_rpm,
+                                          pc.drive_command_rpm_per_V * DRIVE_SPAN_V))
+        self.volt_to_speed = params.pump_circuit.drive_command_rev_s_per_V
         lo1, hi1 = sorted(((-self.max_speed - self.n1o) / (self.gamma - 1),
                            (self.max_speed - self.n1o) / (self.gamma - 1)))
         self._n2_range = (max(-self.max_speed - self.n2o, lo1), min(self.max_speed - self.n2o, hi1))
         self.status = LawStatus()
         self.limits = _ReferenceLimits(params, config)
         self.output = np.zeros(2)
+
+    @classmethod
+    def designed(cls, params: RigParams, config: LawConfig) -> PumpLaw:
+        """The pump law with ``K`` designed for ``config`` (pole placement, (4.37))."""
+        if config.law == "proportional":
+            K = [config.proportional_gain, 0.0, 0.0]
+        else:
+            K = design_pump(params, bandwidth_hz=config.bandwidth_hz, poles=config.poles,
+                            sample_time=_design_sample_time(config)).K[0]
+        return cls(params, K, config)
+
+    def retuned(self, params: RigParams, config: LawConfig) -> PumpLaw:
+        """This law redesigned for ``config`` (a live change), continuing its counters.
+
+        The pump law has no state between samples but its :class:`LawStatus`, which
+        the new law keeps counting in (the same object).
+        """
+        law = self.designed(params, config)
+        law.status = self.status
+        return law
 
     def command(self, reference: float, x: float, v: float, p_load: float) -> Array:
         """Total pump speeds ``[n1, n2]`` [rev/s] (reused array: copy to keep).
@@ -230,6 +252,31 @@ class ValveLaw:
         self.status = LawStatus()
         self.limits = _ReferenceLimits(params, config)
 
+    @classmethod
+    def designed(cls, params: RigParams, config: LawConfig) -> ValveLaw:
+        """The valve law with ``K_ext``, ``K_ret`` designed for ``config`` (4.4)."""
+        if config.law == "proportional":
+            K = [config.proportional_gain, 0.0, 0.0]
+            return cls(params, K, K, config)
+        d = design_valve(params, bandwidth_hz=config.bandwidth_hz, poles=config.poles,
+                         supply_pressure=config.supply_pressure,
+                         spool_position=config.spool_position,
+                         sample_time=_design_sample_time(config))
+        return cls(params, d.extension.K[0], d.retraction.K[0], config)
+
+    def retuned(self, params: RigParams, config: LawConfig) -> ValveLaw:
+        """This law redesigned for ``config`` (a live change), continuing from its state.
+
+        The new law keeps the gain set in use and the previous command ``u_{k-1}`` of
+        the switch (4.69), so the next command is the one this law would have switched
+        to with the new gains (no spurious switch, no reset to ``K_ext``), and keeps
+        counting in the same :class:`LawStatus`.
+        """
+        law = self.designed(params, config)
+        law.extending, law.previous = self.extending, self.previous
+        law.status = self.status
+        return law
+
     def command(self, reference: float, x: float, v: float, p_load: float) -> float:
         """Spool command [V]; arguments as :meth:`PumpLaw.command` (open loop: V)."""
         status = self.status
@@ -259,23 +306,19 @@ class ValveLaw:
         return u
 
 
+def _design_sample_time(config: LawConfig) -> float | None:
+    """The design's sample time [s]: ``None`` for the continuous design."""
+    return config.sample_time if config.design == "sampled" else None
+
+
 def make_law(params: RigParams, mode: str, config: LawConfig | None = None) -> PumpLaw | ValveLaw:
-    """The control law of a drive, with gains designed from the parameters."""
+    """The control law of a drive, with gains designed from the parameters.
+
+    A running law changes its gains with ``retuned`` instead, which keeps its state.
+    """
     config = config or LawConfig()
-    dt = config.sample_time if config.design == "sampled" else None
     if mode == "pump":
-        if config.law == "proportional":
-            K = [config.proportional_gain, 0.0, 0.0]
-        else:
-            K = design_pump(params, bandwidth_hz=config.bandwidth_hz, poles=config.poles,
-                            sample_time=dt).K[0]
-        return PumpLaw(params, K, config)
+        return PumpLaw.designed(params, config)
     if mode == "valve":
-        if config.law == "proportional":
-            K = [config.proportional_gain, 0.0, 0.0]
-            return ValveLaw(params, K, K, config)
-        d = design_valve(params, bandwidth_hz=config.bandwidth_hz, poles=config.poles,
-                         supply_pressure=config.supply_pressure,
-                         spool_position=config.spool_position, sample_time=dt)
-        return ValveLaw(params, d.extension.K[0], d.retraction.K[0], config)
+        return ValveLaw.designed(params, config)
     raise ParameterError(f"mode = {mode!r} is not allowed (allowed: pump, valve)")

@@ -70,9 +70,9 @@ class ReferenceNode(Node):
         self.last_ns = -hi.SAMPLE_PERIOD_NS  # stamp of the newest sample sent
         self.clock_ns = -1  # newest /clock tick
         self.start_ns: int | None = None
-        self.pub = self.create_publisher(JointState, hi.REFERENCE, hi.DATA_QOS)
+        self.pub = hi.publisher(self, JointState, hi.REFERENCE, hi.DATA_QOS)
         if p["clock"] == "lockstep":
-            self.create_subscription(Clock, hi.CLOCK, self.on_clock, hi.CLOCK_QOS)
+            hi.subscribe(self, Clock, hi.CLOCK, self.on_clock, hi.CLOCK_QOS)
         else:
             self.counts: dict[str, int] = {}
             hi.subscribe_serialized(self, JointState, hi.ROD_POSITION, self.on_sample,

@@ -14,22 +14,27 @@ node evaluates one sample at a time — the same formula either way.
   it holds ``offset``.
 * ``decaying_sweep``: ``amplitude exp(-t/tau) sin(phase)``, frequency linear from f0
   down to f1 over ``duration`` (5.4.2: 10 V, tau 13.77 s, 10 -> 0.1 Hz, 70 s).
+* ``step_chirp`` (beyond the thesis: the excitation of the online identification, 6.3):
+  the ``step`` square wave plus a ``chirp`` of ``CHIRP_FRACTION`` of its amplitude
+  (the thesis' 4 mm chirp on its 10 mm step): the steps' large flows and pressure
+  swings excite the leakage and the bulk modulus, the chirp's velocities the friction.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import signal
 
 from hydro_plant.errors import ParameterError
 
-__all__ = ["Reference", "KINDS", "thesis_reference"]
+__all__ = ["Reference", "KINDS", "CHIRP_FRACTION", "thesis_reference"]
 
-KINDS = ("step", "sine", "chirp", "decaying_sweep", "constant")
+KINDS = ("step", "sine", "chirp", "decaying_sweep", "constant", "step_chirp")
+CHIRP_FRACTION = 0.4  # step_chirp: chirp amplitude / step amplitude (5.4.3 4 mm / 5.2 10 mm)
 
 
 @dataclass(frozen=True)
@@ -78,10 +83,12 @@ class Reference:
         if self.amplitude < 0:
             raise ParameterError(f"reference amplitude = {self.amplitude!r} is out of range "
                                  f"(allowed: >= 0)")
-        if self.kind in ("step", "sine") and not self.frequency > 0:
+        if self.kind in ("step", "sine", "step_chirp") and not self.frequency > 0:
             raise ParameterError(f"reference frequency = {self.frequency!r} Hz is out of range "
                                  f"(allowed: > 0)")
-        if self.kind in ("chirp", "decaying_sweep"):
+        if self.kind in ("chirp", "decaying_sweep", "step_chirp"):
+            import scipy.signal  # noqa: F401  loaded here, not at the first sample (1-2 s)
+
             if not (self.f0 > 0 and self.f1 > 0):
                 raise ParameterError(f"reference f0 = {self.f0!r}, f1 = {self.f1!r} Hz are out "
                                      f"of range (allowed: > 0)")
@@ -97,16 +104,29 @@ class Reference:
         if k == "constant":
             return np.full_like(t, self.offset)
         if k == "step":
-            high = np.mod(t * self.frequency, 1.0) < 0.5
-            return self.offset + np.where(high, a, -a)
+            return self.offset + self._square(t)
         if k == "sine":
             return self.offset + a * np.sin(2.0 * np.pi * self.frequency * t)
-        # chirp and decaying sweep: sin(phase) with a linear frequency (phi=-90 gives sin)
+        if k == "step_chirp":
+            return self.offset + self._square(t) + CHIRP_FRACTION * self._sweep(t, a)
+        # chirp and decaying sweep
+        envelope = a if k == "chirp" else a * np.exp(-t / self.tau)
+        return self.offset + self._sweep(t, envelope)
+
+    def _square(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``+- amplitude`` at ``frequency``, the first half period high."""
+        high = np.mod(t * self.frequency, 1.0) < 0.5
+        return np.where(high, self.amplitude, -self.amplitude)
+
+    def _sweep(self, t: NDArray[np.float64], envelope: Any) -> NDArray[np.float64]:
+        """``envelope sin(phase)``, frequency linear f0 -> f1 over ``duration`` (phi = -90
+        gives sin), 0 outside it."""
+        from scipy import signal  # loaded by __post_init__
+
         within = (t >= 0) & (t <= self.duration)
         s = signal.chirp(np.clip(t, 0, self.duration), f0=self.f0, t1=self.duration, f1=self.f1,
                          method="linear", phi=-90.0)
-        envelope = a if k == "chirp" else a * np.exp(-t / self.tau)
-        return self.offset + np.where(within, envelope * s, 0.0)
+        return np.where(within, envelope * s, 0.0)
 
     def sample(self, t: float) -> float:
         """The value at one time [s] (a float)."""
@@ -116,7 +136,7 @@ class Reference:
         """Largest |d/dt| of the signal [unit/s] (for saturation checks)."""
         if self.kind == "constant":
             return 0.0
-        if self.kind == "step":
+        if self.kind in ("step", "step_chirp"):
             return math.inf
         f = self.frequency if self.kind == "sine" else max(self.f0, self.f1)
         return 2 * math.pi * f * self.amplitude
@@ -133,7 +153,8 @@ def thesis_reference(kind: str, mode: str, *, amplitude: float | None = None,
     kind
         ``step`` (5.2: 10 mm at 0.5 Hz around 50 mm), ``sine`` (4.5.5.1: 5 mm, 1 Hz),
         ``chirp`` (5.4.3: 4 mm, 0.1 -> 10 Hz over 100 s around 50 mm), ``friction``
-        (5.1.2: 5 mm, 0.1 -> 4 Hz over 66 s around 50 mm) or ``openloop`` (pump 5.4.2:
+        (5.1.2: 5 mm, 0.1 -> 4 Hz over 66 s around 50 mm), ``step_chirp`` (the step and a
+        0.4 of its amplitude chirp 0.1 -> 5 Hz over the run) or ``openloop`` (pump 5.4.2:
         10 V decaying with tau 13.77 s, 10 -> 0.1 Hz over 70 s; valve 5.4.4: 1 V around
         -0.1 V, 0.1 -> 10 Hz over 100 s).
     mode
@@ -151,6 +172,10 @@ def thesis_reference(kind: str, mode: str, *, amplitude: float | None = None,
     if kind == "chirp":
         return Reference("chirp", pick(amplitude, 4.0), pick(offset, 50.0), f0=pick(f0, 0.1),
                          f1=pick(f1, 10.0), duration=pick(duration, 100.0))
+    if kind == "step_chirp":
+        return Reference("step_chirp", pick(amplitude, 10.0), pick(offset, 50.0),
+                         pick(frequency, 0.5), f0=pick(f0, 0.1), f1=pick(f1, 5.0),
+                         duration=pick(duration, 100.0))
     if kind == "friction":
         return Reference("chirp", pick(amplitude, 5.0), pick(offset, 50.0), f0=pick(f0, 0.1),
                          f1=pick(f1, 4.0), duration=pick(duration, 66.0))
@@ -162,4 +187,4 @@ def thesis_reference(kind: str, mode: str, *, amplitude: float | None = None,
         return Reference("chirp", pick(amplitude, 1.0), pick(offset, -0.1), f0=pick(f0, 0.1),
                          f1=pick(f1, 10.0), duration=pick(duration, 100.0), unit="V")
     raise ParameterError(f"reference = {kind!r} is not allowed "
-                         f"(allowed: step, sine, chirp, friction, openloop)")
+                         f"(allowed: step, sine, chirp, friction, step_chirp, openloop)")

@@ -42,7 +42,8 @@ from hydro_daq.safety import Command, Decision, Event, Reason, SafetyConfig, Sta
 __all__ = ["BridgeConfig", "Cycle", "Bridge", "SimFault", "SIM_FAULT_KINDS", "parse_sim_faults"]
 
 #: Kinds of :class:`SimFault`.
-SIM_FAULT_KINDS = ("broken_wire", "stuck", "offset", "pressure")
+SIM_FAULT_KINDS = ("broken_wire", "stuck", "offset", "pressure", "read_timeout", "overrun")
+_READ_FAULTS = ("read_timeout", "overrun")  # of the card, not of an input: no target
 
 
 @dataclass(frozen=True)
@@ -53,11 +54,14 @@ class SimFault:
     ----------
     kind : str
         ``broken_wire`` (the input's wire cut: a 4-20 mA loop reads about -2.5 V),
-        ``stuck`` (the input reads ``value`` [V]), ``offset`` (the transducer reads
-        ``value`` [unit] too high), ``pressure`` (chamber ``target`` held at ``value``
-        [MPa]: a blocked line or an external load).
+        ``stuck`` (the input reads ``value`` [V]; NaN: its last reading, frozen),
+        ``offset`` (the transducer reads ``value`` [unit] too high), ``pressure``
+        (chamber ``target`` held at ``value`` [MPa]: a blocked line or an external
+        load), ``read_timeout`` / ``overrun``
+        (every read of the card fails from then on, as NI-DAQmx's -200284 / -200279).
     target : str
-        Input signal name, or for ``pressure`` the chamber ``a``, ``b`` or ``s``.
+        Input signal name, or for ``pressure`` the chamber ``a``, ``b`` or ``s``;
+        empty for the read faults.
     value : float
     """
 
@@ -69,8 +73,9 @@ class SimFault:
 def parse_sim_faults(text: str, *, inputs: tuple[str, ...]) -> tuple[SimFault, ...]:
     """Faults from their text form, comma separated (empty text: none).
 
-    ``broken_wire:<input>``, ``stuck:<input>=<V>``, ``offset:<input>=<unit>``,
-    ``pressure:<a|b|s>=<MPa>``; ``inputs`` are the inputs of the channel map.
+    ``broken_wire:<input>``, ``stuck:<input>`` (frozen at its last reading),
+    ``stuck:<input>=<V>``, ``offset:<input>=<unit>``, ``pressure:<a|b|s>=<MPa>``,
+    ``read_timeout``, ``overrun``; ``inputs`` are the inputs of the channel map.
 
     Raises
     ------
@@ -78,7 +83,8 @@ def parse_sim_faults(text: str, *, inputs: tuple[str, ...]) -> tuple[SimFault, .
         For an unknown kind, input or chamber, or a missing / non-finite value.
     """
     faults: list[SimFault] = []
-    forms = "broken_wire:<input>, stuck:<input>=<V>, offset:<input>=<unit>, pressure:<a|b|s>=<MPa>"
+    forms = ("broken_wire:<input>, stuck:<input>[=<V>], offset:<input>=<unit>, "
+             "pressure:<a|b|s>=<MPa>, read_timeout, overrun")
     for part in (p.strip() for p in text.split(",")):
         if not part:
             continue
@@ -88,6 +94,12 @@ def parse_sim_faults(text: str, *, inputs: tuple[str, ...]) -> tuple[SimFault, .
         if kind not in SIM_FAULT_KINDS:
             raise SafetyError(f"sim fault {part!r}: kind {kind!r} is not allowed (allowed: "
                               f"{forms})")
+        if kind in _READ_FAULTS:
+            if rest:
+                raise SafetyError(f"sim fault {part!r}: {kind} takes no input or value "
+                                  f"(allowed: {kind})")
+            faults.append(SimFault(kind, ""))
+            continue
         if kind == "pressure":
             if target not in ("a", "b", "s"):
                 raise SafetyError(f"sim fault {part!r}: chamber {target!r} is not allowed "
@@ -96,7 +108,9 @@ def parse_sim_faults(text: str, *, inputs: tuple[str, ...]) -> tuple[SimFault, .
             raise SafetyError(f"sim fault {part!r}: input {target!r} is not allowed (allowed: "
                               f"{', '.join(inputs)})")
         value = 0.0
-        if kind != "broken_wire":
+        if kind == "stuck" and not eq:
+            value = math.nan  # frozen at the last reading
+        elif kind != "broken_wire":
             try:
                 value = float(raw) if eq else math.nan
             except ValueError:
@@ -342,6 +356,8 @@ class Bridge:
         for f in faults:
             if f.kind == "pressure":
                 backend.set_pressure(f.target, f.value, hold=True)
+            elif f.kind in _READ_FAULTS:
+                backend.fail_reads(f.kind)
             else:
                 backend.inject_fault(f.target, f.kind, f.value)
 

@@ -53,6 +53,7 @@ from numpy.typing import ArrayLike, NDArray
 from hydro_daq._files import read_shipped_yaml, read_yaml
 from hydro_daq.errors import CalibrationError
 from hydro_daq.signals import AI, AO, SIGNALS, signal_of_key
+from hydro_msgs_py.units import rpm_to_rev_s
 from hydro_plant.params import RigParams
 
 __all__ = [
@@ -384,7 +385,7 @@ class RigCalibration:
         is the one source of this scale; :func:`default_calibration` applies it.
         """
         rpm_per_V = _number(rpm_per_V, "drive_command_rpm_per_V")
-        gain = rpm_per_V / 60.0
+        gain = rpm_to_rev_s(rpm_per_V)  # [rev/s per V]
         channels = dict(self.channels)
         for name in ("pump1_speed_command", "pump2_speed_command", "supply_speed_command"):
             if name in channels:

@@ -34,10 +34,10 @@ YAML schema::
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar, TypeVar
 
 from hydro_daq._files import read_shipped_yaml, read_yaml, shipped_config_path
 from hydro_daq.errors import ChannelMapError
@@ -70,6 +70,13 @@ REQUIRED_SIGNALS: dict[str, tuple[str, ...]] = {
 _AI_RE = re.compile(r"^(?P<dev>[^/\s]+)/ai(?P<i>\d+)$")
 _AO_RE = re.compile(r"^(?P<dev>[^/\s]+)/ao(?P<i>\d+)$")
 _DO_RE = re.compile(r"^(?P<dev>[^/\s]+)/port(?P<p>\d+)/line(?P<l>\d+)$")
+_Channel = TypeVar("_Channel", bound="_AnalogChannel")
+
+
+def _channel_number(pattern: re.Pattern[str], channel: str) -> int:
+    """The number ``i`` of a physical channel that matches ``pattern`` (-1 if it does not)."""
+    m = pattern.match(channel)
+    return int(m.group("i")) if m else -1
 
 
 def _err(where: str, value: Any, allowed: str) -> ChannelMapError:
@@ -171,7 +178,22 @@ class Timing:
 
 
 @dataclass(frozen=True)
-class AnalogInputChannel:
+class _AnalogChannel:
+    """What an analog input and an analog output share: the signal and its physical
+    channel, numbered by the pattern of its kind."""
+
+    _PATTERN: ClassVar[re.Pattern[str]]
+    name: str
+    channel: str
+
+    @property
+    def index(self) -> int:
+        """Channel number (15 for ``Dev1/ai15``, 0 for ``Dev1/ao0``)."""
+        return _channel_number(self._PATTERN, self.channel)
+
+
+@dataclass(frozen=True)
+class AnalogInputChannel(_AnalogChannel):
     """One analog input: signal, physical channel, terminal configuration, range.
 
     Attributes
@@ -192,37 +214,23 @@ class AnalogInputChannel:
     note : str
     """
 
-    name: str
-    channel: str
+    _PATTERN = _AI_RE
     terminal: str = "RSE"
     range_V: tuple[float, float] = (-10.0, 10.0)
     pin: int | None = None
     wire_break_below_V: float | None = None
     note: str = ""
 
-    @property
-    def index(self) -> int:
-        """Channel number (15 for ``Dev1/ai15``)."""
-        m = _AI_RE.match(self.channel)
-        return int(m.group("i")) if m else -1
-
 
 @dataclass(frozen=True)
-class AnalogOutputChannel:
+class AnalogOutputChannel(_AnalogChannel):
     """One analog output: signal, physical channel, range and safe value [V]."""
 
-    name: str
-    channel: str
+    _PATTERN = _AO_RE
     range_V: tuple[float, float] = (-10.0, 10.0)
     safe_V: float = 0.0
     pin: int | None = None
     note: str = ""
-
-    @property
-    def index(self) -> int:
-        """Channel number (0 for ``Dev1/ao0``)."""
-        m = _AO_RE.match(self.channel)
-        return int(m.group("i")) if m else -1
 
 
 @dataclass(frozen=True)
@@ -336,13 +344,20 @@ class ChannelMap:
                                       f"{used[physical]} (allowed: each channel once)")
             used[physical] = name
 
-        for ch in self.inputs:
-            where = f"{src}: inputs.{ch.name}"
-            claim("inputs", ch.name, ch.channel)
-            m = _AI_RE.match(ch.channel)
-            if m is None or m.group("dev") != self.device or ch.index >= card.ai_channels:
+        def claim_analog(kind: str, ch: _AnalogChannel, count: int, allowed: str = "") -> str:
+            """Claim the analog channel ``ch`` (``kind``: inputs, outputs), one of the card's
+            ``count`` (``allowed``: more of the allowed text); ``where`` it is in the map."""
+            where = f"{src}: {kind}.{ch.name}"
+            claim(kind, ch.name, ch.channel)
+            m = ch._PATTERN.match(ch.channel)
+            if m is None or m.group("dev") != self.device or ch.index >= count:
+                prefix = f"{self.device}/a{kind[0]}"
                 raise _err(f"{where}.channel", ch.channel,
-                           f"{self.device}/ai0 to {self.device}/ai{card.ai_channels - 1}")
+                           f"{prefix}0 to {prefix}{count - 1}{allowed}")
+            return where
+
+        for ch in self.inputs:
+            where = claim_analog("inputs", ch, card.ai_channels)
             if ch.terminal not in TERMINALS:
                 raise _err(f"{where}.terminal", ch.terminal, ", ".join(TERMINALS))
             self._check_range(f"{where}.range_V", ch.range_V)
@@ -365,13 +380,8 @@ class ChannelMap:
                         f"{where}: differential on ai{ch.index} needs {partner} as its "
                         f"negative input, but {used[partner]} uses it")
         for ao in self.outputs:
-            where = f"{src}: outputs.{ao.name}"
-            claim("outputs", ao.name, ao.channel)
-            m = _AO_RE.match(ao.channel)
-            if m is None or m.group("dev") != self.device or ao.index >= card.ao_channels:
-                raise _err(f"{where}.channel", ao.channel,
-                           f"{self.device}/ao0 to {self.device}/ao{card.ao_channels - 1} "
-                           f"(the card has {card.ao_channels} analog outputs)")
+            where = claim_analog("outputs", ao, card.ao_channels,
+                                 f" (the card has {card.ao_channels} analog outputs)")
             self._check_range(f"{where}.range_V", ao.range_V)
             safe = _num(ao.safe_V, f"{where}.safe_V")
             if not ao.range_V[0] <= safe <= ao.range_V[1]:
@@ -444,19 +454,20 @@ class ChannelMap:
 
     def input(self, name: str) -> AnalogInputChannel:
         """The analog input of signal ``name``."""
-        for c in self.inputs:
-            if c.name == name:
-                return c
-        raise ChannelMapError(f"{self.source}: no analog input {name!r} "
-                              f"(inputs: {', '.join(self.input_names)})")
+        return self._named(self.inputs, name, "input")
 
     def output(self, name: str) -> AnalogOutputChannel:
         """The analog output of signal ``name``."""
-        for c in self.outputs:
+        return self._named(self.outputs, name, "output")
+
+    def _named(self, channels: Sequence[_Channel], name: str, kind: str) -> _Channel:
+        """The channel of signal ``name`` among ``channels``, the analog ``kind`` (input,
+        output) of the map."""
+        for c in channels:
             if c.name == name:
                 return c
-        raise ChannelMapError(f"{self.source}: no analog output {name!r} "
-                              f"(outputs: {', '.join(self.output_names)})")
+        raise ChannelMapError(f"{self.source}: no analog {kind} {name!r} "
+                              f"({kind}s: {', '.join(c.name for c in channels)})")
 
 
 # --------------------------------------------------------------------------- YAML

@@ -9,7 +9,12 @@ from __future__ import annotations
 
 from hydro_plant.errors import ConfigFileError, HydroError, ParameterError
 
-__all__ = ["CalibrationError", "ChannelMapError", "DaqError", "SafetyError"]
+__all__ = ["CalibrationError", "ChannelMapError", "DaqError", "SafetyError",
+           "SAMPLES_NO_LONGER_AVAILABLE", "SAMPLES_NOT_YET_AVAILABLE", "overrun_error",
+           "read_timeout_error"]
+
+SAMPLES_NO_LONGER_AVAILABLE = -200279  #: NI-DAQmx: the input buffer overran
+SAMPLES_NOT_YET_AVAILABLE = -200284  #: NI-DAQmx: no sample within the read timeout
 
 
 class CalibrationError(ConfigFileError):
@@ -37,3 +42,31 @@ class DaqError(HydroError):
 
 class SafetyError(ParameterError):
     """A safety supervisor call is not allowed in its state, or its configuration is invalid."""
+
+
+def overrun_error(where: str) -> DaqError:
+    """The error of a read whose samples were overwritten (NI-DAQmx -200279).
+
+    Parameters
+    ----------
+    where
+        The call that failed (``"read"``).
+    """
+    return DaqError(f"{where}: acquisition overrun, the loop fell a whole buffer behind "
+                    f"(NI-DAQmx error {SAMPLES_NO_LONGER_AVAILABLE}); safe values written",
+                    code="overrun")
+
+
+def read_timeout_error(where: str, read_timeout_s: float) -> DaqError:
+    """The error of a read that got no sample in time (NI-DAQmx -200284).
+
+    Parameters
+    ----------
+    where
+        The call that failed (``"read"``).
+    read_timeout_s
+        The read's timeout [s] (the channel map's ``timing.read_timeout_s``).
+    """
+    return DaqError(f"{where}: no sample within read_timeout_s = {read_timeout_s:g} s "
+                    f"(NI-DAQmx error {SAMPLES_NOT_YET_AVAILABLE}); safe values written",
+                    code="timeout")

@@ -26,6 +26,9 @@ Checks of every :meth:`Supervisor.step` while armed, each a trip with a
   0-10 V position transducer reads the open input's voltage, 0 V = 0 mm in the
   simulation, which the threshold cannot see). The signal stays lost — a failed check,
   so arming is refused — until the reading jumps back;
+* a sensor stuck: an input repeating exactly the same voltage for ``stuck_repeats``
+  samples in a row, more than its noise allows (:mod:`hydro_daq.stuck`; trip
+  ``sensor_stuck``, arming refused until it reads a new value);
 * over-pressure: a chamber pressure above ``max_pressure_MPa`` (the relief setting);
 * stroke soft limits: position outside ``stroke_limits_mm`` while the output drives
   further out (the direction is ``sum(extension_weight * output)``);
@@ -51,10 +54,11 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any
 
-from hydro_daq.calibration import RigCalibration
+from hydro_daq.calibration import RigCalibration, lsb_volts
 from hydro_daq.channels import ChannelMap
 from hydro_daq.errors import SafetyError
 from hydro_daq.signals import engineering_key
+from hydro_daq.stuck import STUCK_FALSE_ALARM, StuckDetector, repeat_limit
 from hydro_plant.params import RigParams
 
 __all__ = [
@@ -90,9 +94,11 @@ class Reason(str, Enum):
     OVER_PRESSURE = "over_pressure"
     STROKE_LIMIT = "stroke_limit"
     WIRE_BREAK = "wire_break"
+    SENSOR_STUCK = "sensor_stuck"
     SENSOR_INVALID = "sensor_invalid"
     CLOCK = "clock"
     DAQ_FAULT = "daq_fault"
+    MULTIPLE_COMMAND_SOURCES = "multiple_command_sources"  # hydro_daq.sources
     EXTERNAL = "external"
 
 
@@ -222,6 +228,12 @@ class SafetyConfig:
         Engineering keys of the pressures checked against ``max_pressure_MPa``.
     position_key : str
         Engineering key of the position.
+    stuck_repeats : Mapping[str, int]
+        Input signal name -> equal readings in a row that mean the sensor is stuck
+        (``sensor_stuck``); inputs not named are not checked.
+    stuck_span_V : Mapping[str, (float, float)]
+        Input signal name -> readings at or outside ``(lo, hi)`` [V] are not judged
+        stuck (a transducer at the end of its span); default: every reading judged.
     """
 
     outputs: tuple[OutputLimit, ...]
@@ -235,6 +247,8 @@ class SafetyConfig:
     pressure_keys: tuple[str, ...] = ("pressure_a_MPa", "pressure_b_MPa")
     position_key: str = "position_mm"
     max_position_step_mm: float = math.inf
+    stuck_repeats: Mapping[str, int] = field(default_factory=dict)
+    stuck_span_V: Mapping[str, tuple[float, float]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.outputs:
@@ -268,6 +282,13 @@ class SafetyConfig:
             raise SafetyError(f"max_position_step_mm = {step!r} is out of range (allowed: > 0, "
                               f"inf for no check)")
         object.__setattr__(self, "max_position_step_mm", step)
+        for name, n in self.stuck_repeats.items():
+            if isinstance(n, bool) or not isinstance(n, int) or n < 2:
+                raise SafetyError(f"stuck_repeats.{name} = {n!r} is out of range (allowed: an "
+                                  f"integer >= 2)")
+        object.__setattr__(self, "stuck_repeats", dict(self.stuck_repeats))
+        object.__setattr__(self, "stuck_span_V", {k: (float(lo), float(hi))
+                                                  for k, (lo, hi) in self.stuck_span_V.items()})
 
     @property
     def safe_outputs(self) -> dict[str, float]:
@@ -346,6 +367,9 @@ class Supervisor:
         self._active_faults: tuple[Reason, ...] = ()
         self._last_position: float | None = None
         self._position_lost = ""  # why the position signal is lost ("" = it is not)
+        cfg = self.config
+        self._stuck = StuckDetector(cfg.stuck_repeats if cfg else {},
+                                    cfg.stuck_span_V if cfg else {})
 
     # ------------------------------------------------------------------ transitions
     def configure(self, config: SafetyConfig, now_ns: int = 0) -> Event:
@@ -558,6 +582,7 @@ class Supervisor:
                     f"reading jumps back")
             if self._position_lost:
                 out.append((Reason.WIRE_BREAK, self._position_lost))
+        out.extend((Reason.SENSOR_STUCK, m) for m in self._stuck.check(volts))
         return out
 
     def _check_command(self, now_ns: int, command: Any) -> tuple[Reason, str] | None:
@@ -640,7 +665,8 @@ def default_safety_config(channel_map: ChannelMap, calibration: RigCalibration,
                           stroke_margin_mm: float = 2.0,
                           pump_rate_rev_per_s2: float = 5000.0,
                           spool_rate_V_per_s: float = 2000.0,
-                          position_step_factor: float = 5.0) -> SafetyConfig:
+                          position_step_factor: float = 5.0,
+                          stuck_false_alarm: float | None = STUCK_FALSE_ALARM) -> SafetyConfig:
     """A supervisor configuration for a channel map, from the calibration and parameters.
 
     * outputs: ``valid`` = the calibrated range of the output channel; ``limit`` = that
@@ -657,12 +683,18 @@ def default_safety_config(channel_map: ChannelMap, calibration: RigCalibration,
     * wire break thresholds: the channel map's ``wire_break_below_V``; the position
       signal is lost when it steps more than ``position_step_factor`` times what the rod
       can travel in one sample at the pumps' maximum speed (5 x 1.01 mm on the thesis
-      rig).
+      rig);
+    * stuck sensors: the inputs with a noise variance in ``params.sensors`` (position,
+      chamber and supply pressures), each with :func:`hydro_daq.stuck.repeat_limit` of
+      its noise at the card (the noise [unit] over the calibration's largest slope
+      [unit/V]) and the card's code step, for ``stuck_false_alarm`` (``None``: no
+      check, e.g. noise-free simulated transducers); not judged within one code of the
+      ends of the calibration's ``signal_V`` (a transducer at the end of its span).
     """
     params = params or RigParams()
     circuit = channel_map.circuit
     calibration.require(channel_map.output_names)
-    max_speed = params.pump_circuit.max_speed_rpm / 60.0
+    max_speed = params.pump_circuit.max_speed_rev_s
     outputs = []
     for ao in channel_map.outputs:
         cal = calibration[ao.name]
@@ -689,11 +721,16 @@ def default_safety_config(channel_map: ChannelMap, calibration: RigCalibration,
     # valve circuit's rod is slower); a position step of 5x that in one sample is a lost
     # signal, far above noise and quantisation (0.05 mm)
     period_s = 1.0 / channel_map.timing.sample_rate_Hz
-    v_max = (params.pump_circuit.max_speed_rpm / 60.0
+    v_max = (params.pump_circuit.max_speed_rev_s
              * params.pump_circuit.displacement_mm3_per_rev / params.cylinder.area_b_mm2)
     max_step = max(position_step_factor * v_max * period_s, 1.0)
     timeout_ns = int(round(command_timeout_s * 1e9))
+    stuck = _stuck_repeats(channel_map, calibration, params, stuck_false_alarm)
+    lsb = lsb_volts(bits=channel_map.card.bits, range_V=channel_map.card.range_V)
     return SafetyConfig(
+        stuck_repeats=stuck,
+        stuck_span_V={n: (calibration[n].signal_V[0] + lsb, calibration[n].signal_V[1] - lsb)
+                      for n in stuck},
         outputs=tuple(outputs), max_pressure_MPa=p_max,
         stroke_limits_mm=(stroke_margin_mm, stroke - stroke_margin_mm),
         wire_break_V={c.name: float(c.wire_break_below_V) for c in channel_map.inputs
@@ -701,3 +738,24 @@ def default_safety_config(channel_map: ChannelMap, calibration: RigCalibration,
         command_timeout_ns=timeout_ns, max_command_age_ns=timeout_ns,
         pressure_keys=pressures, position_key=engineering_key("position"),
         max_position_step_mm=max_step)
+
+
+def _stuck_repeats(channel_map: ChannelMap, calibration: RigCalibration, params: RigParams,
+                   false_alarm: float | None) -> dict[str, int]:
+    """The stuck-sensor limits of :func:`default_safety_config` (see there)."""
+    if false_alarm is None:
+        return {}
+    s = params.sensors
+    variance = {"position": s.position_noise_variance_mm2,
+                "pressure_a": s.pressure_a_noise_variance_MPa2,
+                "pressure_b": s.pressure_b_noise_variance_MPa2,
+                "pressure_s": s.supply_pressure_noise_variance_MPa2}
+    step = lsb_volts(bits=channel_map.card.bits, range_V=channel_map.card.range_V)
+    out = {}
+    for name in channel_map.input_names:
+        if name in variance:
+            n = repeat_limit(math.sqrt(variance[name]) / calibration[name].max_slope, step,
+                             false_alarm=false_alarm)
+            if n is not None:
+                out[name] = n
+    return out

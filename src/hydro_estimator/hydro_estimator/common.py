@@ -8,6 +8,7 @@ the UKF's ``hfunc``).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -15,13 +16,17 @@ from numpy.typing import NDArray
 from hydro_plant.errors import ParameterError
 from hydro_plant.params import RigParams
 
-__all__ = ["H", "EstimatorConfig", "Estimate", "FilterHealth", "repair_covariance",
-           "measurement_noise", "PUMP_Q", "VALVE_Q"]
+__all__ = ["H", "FILTER_BACKENDS", "EstimatorConfig", "Estimate", "FilterHealth",
+           "repair_covariance", "measurement_noise", "initial_state", "start_or_run", "PUMP_Q",
+           "VALVE_Q"]
 
 Array = NDArray[np.float64]
 H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
 PUMP_Q = (2.36e-5, 2.36e-9, 5.77e-7, 6.55e-7)  # diagonal of Q, Eq. (4.115)
 VALVE_Q = (2.36e-6, 2.36e-11, 5.77e-12, 6.55e-12)  # diagonal of Q, Eq. (4.117)
+# compiled: one numba kernel per sample (hydro_estimator.compiled); filterpy: filterpy's
+# KalmanFilter / UnscentedKalmanFilter (the reference)
+FILTER_BACKENDS = ("compiled", "filterpy")
 
 
 def measurement_noise(params: RigParams) -> Array:
@@ -49,6 +54,10 @@ class EstimatorConfig:
         Valve drive: the supply pressure of the UKF's model [MPa].
     substeps : int
         Valve drive: RK4 sub-steps per sample of the UKF's model (4.5.4: 4).
+    filter_backend : {"compiled", "filterpy"}
+        How a sample is filtered: one compiled kernel (:mod:`hydro_estimator.compiled`)
+        or filterpy's ``predict``/``update`` (the reference; the same estimates to
+        rounding, several times slower).
     """
 
     q_diagonal: tuple[float, ...] | None = None
@@ -56,6 +65,7 @@ class EstimatorConfig:
     dt: float = 1e-3
     supply_pressure: float = 8.3
     substeps: int = 4
+    filter_backend: str = "compiled"
 
     def __post_init__(self) -> None:
         for name, n in (("q_diagonal", 4), ("r_diagonal", 3)):
@@ -74,6 +84,9 @@ class EstimatorConfig:
         if not (isinstance(self.substeps, int) and 1 <= self.substeps <= 100):
             raise ParameterError(f"substeps = {self.substeps!r} is out of range "
                                  f"(allowed: integer 1 to 100)")
+        if self.filter_backend not in FILTER_BACKENDS:
+            raise ParameterError(f"filter_backend = {self.filter_backend!r} is not allowed "
+                                 f"(allowed: {', '.join(FILTER_BACKENDS)})")
 
     def Q(self, default: tuple[float, ...]) -> Array:
         return np.diag(np.asarray(self.q_diagonal or default, dtype=float))
@@ -101,16 +114,70 @@ class FilterHealth:
         if len(self.events) < 100:
             self.events.append(event)
 
+    def count_repair(self, what: str) -> None:
+        """Count and note what :func:`repair_covariance` did (``"reset"`` or
+        ``"repaired"``) at this step."""
+        if what == "reset":
+            self.covariance_resets += 1
+        else:
+            self.covariance_repairs += 1
+        self.note(f"covariance {what} at step {self.steps}")
 
-@dataclass(frozen=True)
-class Estimate:
-    """One filtered sample, thesis units."""
+    def count_update(self, used: int, channels: int) -> None:
+        """Count a sample whose update used ``used`` of its ``channels`` measurement
+        channels: none, a skipped update (predict only); some, a partial one."""
+        if used == 0:
+            self.skipped_updates += 1
+        elif used < channels:
+            self.partial_updates += 1
+
+
+class Estimate(NamedTuple):
+    """One filtered sample, thesis units (immutable; a named tuple, since one is built
+    every sample: 0.4 us against a frozen dataclass' 1.9)."""
 
     x: float  #: position [mm]
     v: float  #: velocity [mm/s]
     p_a: float  #: [MPa]
     p_b: float  #: [MPa]
     p_load: float  #: gamma p_A - p_B [MPa], Eq. (3.21)
+
+    @classmethod
+    def of_state(cls, x: Array, gamma: float) -> Estimate:
+        """The estimate of a filter state ``x = [x, x_dot, p_A, p_B]`` (4,) [mm, mm/s,
+        MPa, MPa] of a cylinder with area ratio ``gamma``."""
+        pos, vel, p_a, p_b = x.tolist()
+        return tuple.__new__(cls, (pos, vel, p_a, p_b, gamma * p_a - p_b))
+
+
+def initial_state(z: Array, velocity: float = 0.0) -> Array:
+    """The filter state ``[x, x_dot, p_A, p_B]`` (4,) a filter starts at: the measurement
+    ``z = [x [mm], p_A [MPa], p_B [MPa]]`` (3,) and ``velocity`` [mm/s]."""
+    return np.array([z[0], velocity, z[1], z[2]], dtype=float)
+
+
+class _Filter(Protocol):
+    health: FilterHealth
+    initialised: bool
+
+    def initialise(self, z: Array, velocity: float = 0.0) -> None: ...
+
+    def estimate(self) -> Estimate: ...
+
+
+def start_or_run(filt: _Filter, z: Array) -> Estimate | None:
+    """Count a step of ``filt``; until it has started, the first sample with every channel
+    of ``z`` finite starts it (at rest) and the ones before are skipped. The estimate of a
+    sample the filter does not run (NaN before the start), or ``None``: it runs this one."""
+    health = filt.health
+    health.steps += 1
+    if filt.initialised:
+        return None
+    if not np.all(np.isfinite(z)):
+        health.skipped_updates += 1
+        return Estimate(x=np.nan, v=np.nan, p_a=np.nan, p_b=np.nan, p_load=np.nan)
+    filt.initialise(z)
+    return filt.estimate()
 
 
 def repair_covariance(P: Array, P0: Array) -> tuple[Array, str]:

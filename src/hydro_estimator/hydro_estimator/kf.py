@@ -12,6 +12,12 @@ settings (p_sum, beta, Psi) and works in open-loop runs with arbitrary pump spee
 Per sample: ``predict(u_{k-1})`` (4.82)-(4.83), then ``update(z_k)`` (4.84)-(4.86) with
 the measured ``[x, p_A, p_B]``. NaN channels are left out of the update; with none
 left the sample is predict-only. ``P`` is kept symmetric positive definite.
+
+Two backends do the sample (``EstimatorConfig.filter_backend``): ``compiled`` (default),
+one call of :func:`hydro_estimator.compiled.kf_step` that updates ``kf.x`` and ``kf.P``
+in place, and ``filterpy``, filterpy's own ``predict``/``update`` (which also keep
+``kf.K``, ``kf.S``, ``kf.y``, priors and posteriors: the compiled step leaves those as
+they were). Both compute the same formulas in the same order.
 """
 
 from __future__ import annotations
@@ -21,7 +27,6 @@ import math
 import numpy as np
 from filterpy.kalman import KalmanFilter
 from numpy.typing import NDArray
-from scipy import signal
 
 from hydro_estimator.common import (
     PUMP_Q,
@@ -29,8 +34,12 @@ from hydro_estimator.common import (
     EstimatorConfig,
     FilterHealth,
     H,
+    initial_state,
     repair_covariance,
+    start_or_run,
 )
+from hydro_estimator.compiled import kf_step
+from hydro_msgs_py.units import MM_PER_M
 from hydro_plant.linear import pump_state_space_4th
 from hydro_plant.params import RigParams
 
@@ -49,8 +58,10 @@ def discrete_pump_model(params: RigParams, dt: float) -> tuple[Array, Array]:
     G : (4, 3) ndarray
         Input matrix of (4.70) for ``[n1, n2, 1]``.
     """
+    from scipy import signal  # here: 1-2 s to import, for the filter's construction only
+
     A, B = pump_state_space_4th(params, inputs="speeds")
-    gravity = np.array([[0.0], [-params.load.gravity_m_per_s2 * 1000.0], [0.0], [0.0]])
+    gravity = np.array([[0.0], [-params.load.gravity_m_per_s2 * MM_PER_M], [0.0], [0.0]])
     F, G, *_ = signal.cont2discrete((A, np.hstack([B, gravity]), np.eye(4), np.zeros((4, 3))),
                                     dt, method="zoh")
     return F, G
@@ -73,13 +84,17 @@ class PumpKalmanFilter:
         ``kf.R``).
     health : FilterHealth
         Counters of skipped/partial updates and covariance repairs.
+    compiled : bool
+        ``config.filter_backend == "compiled"``: a sample is one call of
+        :func:`~hydro_estimator.compiled.kf_step`, which updates ``kf.x`` and ``kf.P`` in
+        place.
     """
 
     def __init__(self, params: RigParams, config: EstimatorConfig | None = None) -> None:
         self.config = config or EstimatorConfig()
         self.gamma = params.cylinder.gamma
         kf = KalmanFilter(dim_x=4, dim_z=3, dim_u=3)
-        kf.F, kf.B = discrete_pump_model(params, self.config.dt)
+        kf.F, kf.B = map(np.ascontiguousarray, discrete_pump_model(params, self.config.dt))
         kf.H = H.copy()
         kf.Q = self.config.Q(PUMP_Q)
         kf.R = self.config.R(params)
@@ -88,11 +103,16 @@ class PumpKalmanFilter:
         self.kf = kf
         self.health = FilterHealth()
         self._u = np.array([0.0, 0.0, 1.0])
+        self._y, self._S = np.zeros(3), np.zeros((3, 3))  # the compiled update's y, S
+        self.compiled = self.config.filter_backend == "compiled"
+        if self.compiled:  # compile (or load from numba's cache) now, not at the first sample
+            kf_step(np.zeros(4), self.P0.copy(), kf.F, kf.B, self._u, kf.H, kf.Q, kf.R,
+                    np.zeros(3), self._y, self._S)
         self.initialised = False
 
     def initialise(self, z: Array, velocity: float = 0.0) -> None:
         """Start at the measurement ``z = [x, p_A, p_B]`` at rest."""
-        self.kf.x = np.array([z[0], velocity, z[1], z[2]], dtype=float)
+        self.kf.x = initial_state(z, velocity)
         self.kf.P = self.P0.copy()
         self.initialised = True
 
@@ -106,47 +126,49 @@ class PumpKalmanFilter:
         speeds : (2,) array
             Total pump speeds ``[n1, n2]`` [rev/s] held over the last sample.
         """
-        kf, health = self.kf, self.health
-        health.steps += 1
-        if not self.initialised:  # the first usable sample starts the filter
-            if not np.all(np.isfinite(z)):
-                health.skipped_updates += 1
-                return Estimate(x=np.nan, v=np.nan, p_a=np.nan, p_b=np.nan, p_load=np.nan)
-            self.initialise(z)
-            return self.estimate()
+        not_run = start_or_run(self, z)
+        if not_run is not None:
+            return not_run
+        kf = self.kf
         self._u[0] = speeds[0]
         self._u[1] = speeds[1]
+        if self.compiled:
+            m, ok = kf_step(kf.x, kf.P, kf.F, kf.B, self._u, kf.H, kf.Q, kf.R, z, self._y,
+                            self._S)
+            kf.y, kf.S = self._y[:m], self._S[:m, :m]  # as filterpy keeps them
+        else:
+            m, ok = self._filterpy_step(z), None
+        self.health.count_update(m, len(z))
+        self._check(ok)
+        return self.estimate()
+
+    def _filterpy_step(self, z: Array) -> int:
+        """Predict and update with filterpy; returns the number of channels used."""
+        kf = self.kf
         kf.predict(u=self._u)
         valid = np.isfinite(z)
         if valid.all():
             kf.update(z)
         elif valid.any():
-            health.partial_updates += 1
             kf.update(z[valid], R=kf.R[np.ix_(valid, valid)], H=kf.H[valid])
-        else:
-            health.skipped_updates += 1
-        self._check()
-        return self.estimate()
+        return int(valid.sum())
 
     def estimate(self) -> Estimate:
         """The current estimate."""
-        x = self.kf.x
-        return Estimate(x=x[0], v=x[1], p_a=x[2], p_b=x[3], p_load=self.gamma * x[2] - x[3])
+        return Estimate.of_state(self.kf.x, self.gamma)
 
-    def _check(self) -> None:
+    def _check(self, ok: bool | None = None) -> None:
         """Repair P when its diagonal is not finite and positive, or (every 100 steps)
         when it is not positive definite (a Cholesky factorisation each sample would
-        cost a third of the filter)."""
-        d = self.kf.P.diagonal()
-        if d.min() > 0.0 and math.isfinite(d.sum()) and self.health.steps % 100:
+        cost a third of the filter). ``ok``: that diagonal test, done already."""
+        if ok is None:
+            d = self.kf.P.diagonal()
+            ok = d.min() > 0.0 and math.isfinite(d.sum())
+        if ok and self.health.steps % 100:
             return
         P, what = repair_covariance(self.kf.P, self.P0)
         if what:
             self.kf.P = P
-            if what == "reset":
-                self.health.covariance_resets += 1
-                if not np.all(np.isfinite(self.kf.x)):
-                    self.initialised = False
-            else:
-                self.health.covariance_repairs += 1
-            self.health.note(f"covariance {what} at step {self.health.steps}")
+            self.health.count_repair(what)
+            if what == "reset" and not np.all(np.isfinite(self.kf.x)):
+                self.initialised = False

@@ -10,15 +10,20 @@ kappa = 0: the 2n points ``x +- sqrt(n P)`` with equal weights 1/(2n) of (4.91)-
 (4.117), (4.116)) rather than augmented as in Appendix C; for additive Gaussian noise
 the two give the same first two moments.
 
-All sigma points go through the model in **one** call of the compiled, batched RK4
-(:meth:`ValveUnscentedKalmanFilter.compute_process_sigmas`). filterpy's ``predict`` and
-``update`` run as they are, with their hooks filled by compiled kernels of the same
-formulas: the Julier sigma points without filterpy's per-row Python loop
-(:class:`BatchJulierSigmaPoints`, same points and weights), the unscented transform
-(4.101)-(4.105) (:func:`unscented_transform`, for filterpy's ``UT``), the 3x3 inverse of
-(4.107) (filterpy's ``inv``) and the cross covariance (4.106)
-(:meth:`ValveUnscentedKalmanFilter.cross_variance`). Tests check each against filterpy's
-own. :class:`PerSigmaPointUKF` is stock filterpy (one model call per sigma point, its
+Two backends do a sample (``EstimatorConfig.filter_backend``). ``compiled`` (default):
+one call of :func:`hydro_estimator.compiled.ukf_sample`, predict and update in place on
+``x`` and ``P`` with the compiled functions below, in filterpy's order (it leaves
+filterpy's ``K``, ``S``, ``y``, priors and posteriors as they were; ``sigmas_f`` holds the
+prior's sigma points as after filterpy's predict). ``filterpy``: filterpy's ``predict``
+and ``update``. In both, all sigma points go through the model in **one** call of the
+compiled, batched RK4 (:meth:`ValveUnscentedKalmanFilter.compute_process_sigmas`);
+filterpy's ``predict`` and ``update`` run as they are, with their hooks filled by
+compiled kernels of the same formulas: the Julier sigma points without filterpy's
+per-row Python loop (:class:`BatchJulierSigmaPoints`, same points and weights), the
+unscented transform (4.101)-(4.105) (:func:`unscented_transform`, for filterpy's
+``UT``), the 3x3 inverse of (4.107) (filterpy's ``inv``) and the cross covariance
+(4.106) (:meth:`ValveUnscentedKalmanFilter.cross_variance`). Tests check each against
+filterpy's own. :class:`PerSigmaPointUKF` is stock filterpy (one model call per sigma point, its
 own loops and NumPy/SciPy linear algebra), kept as the benchmark's baseline and to test
 that both give the same estimates.
 """
@@ -29,7 +34,6 @@ from typing import Any
 
 import numpy as np
 from filterpy.kalman import JulierSigmaPoints, UnscentedKalmanFilter
-from numba import njit
 from numpy.typing import NDArray
 
 from hydro_estimator.common import (
@@ -37,7 +41,19 @@ from hydro_estimator.common import (
     Estimate,
     EstimatorConfig,
     FilterHealth,
+    initial_state,
     repair_covariance,
+    start_or_run,
+)
+from hydro_estimator.compiled import (
+    inverse,
+    julier_rows,
+    mean_covariance,
+    pack_coefficients,
+    pack_ukf_constants,
+    ukf_sample,
+    ukf_scratch,
+    upper_cholesky,
 )
 from hydro_plant.model import N_STATES, make_workspace, model_coefficients, rig_step
 from hydro_plant.params import RigParams
@@ -48,44 +64,6 @@ __all__ = ["ValveUnscentedKalmanFilter", "PerSigmaPointUKF", "BatchJulierSigmaPo
 Array = NDArray[np.float64]
 DIM_X = 4
 MEASURED = np.array([0, 2, 3])
-
-
-@njit(cache=True)
-def upper_cholesky(P: Array) -> Array:
-    """Upper-triangular U with U^T U = P (filterpy's convention for ``sqrt_method``).
-
-    Raises ``numpy.linalg.LinAlgError`` when P is not positive definite.
-    """
-    return np.ascontiguousarray(np.linalg.cholesky(P).T)
-
-
-@njit(cache=True)
-def _julier_rows(x: Array, U: Array, out: Array) -> None:
-    n = x.shape[0]
-    for j in range(n):
-        out[0, j] = x[j]
-    for k in range(n):
-        for j in range(n):
-            out[k + 1, j] = x[j] + U[k, j]
-            out[n + k + 1, j] = x[j] - U[k, j]
-
-
-@njit(cache=True)
-def _unscented_transform(sigmas: Array, Wm: Array, Wc: Array, noise: Array,
-                         x: Array, P: Array) -> None:
-    rows, n = sigmas.shape
-    for j in range(n):
-        acc = 0.0
-        for i in range(rows):
-            acc += Wm[i] * sigmas[i, j]
-        x[j] = acc
-    for a in range(n):
-        for b in range(a, n):
-            acc = 0.0
-            for i in range(rows):
-                acc += Wc[i] * (sigmas[i, a] - x[a]) * (sigmas[i, b] - x[b])
-            P[a, b] = acc + noise[a, b]
-            P[b, a] = acc + noise[b, a]
 
 
 def unscented_transform(sigmas: Array, Wm: Array, Wc: Array, noise_cov: Array | None = None,
@@ -101,14 +79,8 @@ def unscented_transform(sigmas: Array, Wm: Array, Wc: Array, noise_cov: Array | 
     n = sigmas.shape[1]
     x, P = np.empty(n), np.empty((n, n))
     noise = np.zeros((n, n)) if noise_cov is None else np.asarray(noise_cov, dtype=float)
-    _unscented_transform(np.ascontiguousarray(sigmas), Wm, Wc, noise, x, P)
+    mean_covariance(np.ascontiguousarray(sigmas), Wm, Wc, noise, x, P)
     return x, P
-
-
-@njit(cache=True)
-def inverse(S: Array) -> Array:
-    """The inverse of S (filterpy's ``inv`` hook; the 3x3 innovation covariance)."""
-    return np.linalg.inv(S)
 
 
 class BatchJulierSigmaPoints(JulierSigmaPoints):
@@ -126,7 +98,7 @@ class BatchJulierSigmaPoints(JulierSigmaPoints):
         n = self.n
         U = self.sqrt((n + self.kappa) * np.asarray(P, dtype=float))
         sigmas = np.empty((2 * n + 1, n))
-        _julier_rows(np.asarray(x, dtype=float), U, sigmas)
+        julier_rows(np.asarray(x, dtype=float), U, sigmas)
         return sigmas
 
 
@@ -175,7 +147,7 @@ class _ValveFilterBase(UnscentedKalmanFilter):
 
     def initialise(self, z: Array, velocity: float = 0.0) -> None:
         """Start at the measurement ``z = [x, p_A, p_B]`` at rest."""
-        self.x = np.array([z[0], velocity, z[1], z[2]], dtype=float)
+        self.x = initial_state(z, velocity)
         self.P = self.P0.copy()
         self.initialised = True
 
@@ -189,57 +161,54 @@ class _ValveFilterBase(UnscentedKalmanFilter):
         spool_command
             The command held over the last sample [V].
         """
-        health = self.health
-        health.steps += 1
-        if not self.initialised:  # the first usable sample starts the filter
-            if not np.all(np.isfinite(z)):
-                health.skipped_updates += 1
-                return Estimate(x=np.nan, v=np.nan, p_a=np.nan, p_b=np.nan, p_load=np.nan)
-            self.initialise(z)
-            return self.estimate()
+        not_run = start_or_run(self, z)
+        if not_run is not None:
+            return not_run
+        m, finite = self._sample(z, float(spool_command))
+        self.health.count_update(m, len(z))
+        self._check(finite=finite)
+        return self.estimate()
+
+    def _sample(self, z: Array, u: float) -> tuple[int, bool | None]:
+        """filterpy's predict and update; returns the channels used (and ``None``: P's
+        finiteness not checked yet)."""
         ut = self.UT  # filterpy's predict/update take the UT hook per call only
         try:
-            self.predict(UT=ut, u=float(spool_command))
+            self.predict(UT=ut, u=u)
         except np.linalg.LinAlgError:  # P lost positive definiteness: repair, predict again
             self._check(force=True)
-            self.predict(UT=ut, u=float(spool_command))
+            self.predict(UT=ut, u=u)
         valid = np.isfinite(z)
         if valid.all():
             self.update(z, UT=ut)
         elif valid.any():
-            health.partial_updates += 1
             rows = MEASURED[valid]
             self.update(z[valid], R=self.R[np.ix_(valid, valid)], UT=ut,
                         hx=lambda x: x[rows])
-        else:
-            health.skipped_updates += 1
-        self._check()
-        return self.estimate()
+        return int(valid.sum()), None
 
     def estimate(self) -> Estimate:
         """The current estimate."""
-        x = self.x
-        return Estimate(x=x[0], v=x[1], p_a=x[2], p_b=x[3], p_load=self.gamma * x[2] - x[3])
+        return Estimate.of_state(self.x, self.gamma)
 
-    def _check(self, *, force: bool = False) -> None:
+    def _check(self, *, force: bool = False, finite: bool | None = None) -> None:
         """Repair P when it is not finite or (``force``, or every 100 steps) not PD.
 
         The next predict's Cholesky factorisation checks positive definiteness on
-        every step anyway; a failure there calls this with ``force``.
+        every step anyway; a failure there calls this with ``force``. ``finite``: P's
+        finiteness, checked already.
         """
         P = self.P
-        if not force and np.all(np.isfinite(P)) and self.health.steps % 100:
+        if finite is None:
+            finite = bool(np.all(np.isfinite(P)))
+        if not force and finite and self.health.steps % 100:
             return
         P, what = repair_covariance(P, self.P0)
         if what:
             self.P = P
-            if what == "reset":
-                self.health.covariance_resets += 1
-                if not np.all(np.isfinite(self.x)):
-                    self.initialised = False
-            else:
-                self.health.covariance_repairs += 1
-            self.health.note(f"covariance {what} at step {self.health.steps}")
+            self.health.count_repair(what)
+            if what == "reset" and not np.all(np.isfinite(self.x)):
+                self.initialised = False
 
 
 class ValveUnscentedKalmanFilter(_ValveFilterBase):
@@ -252,6 +221,13 @@ class ValveUnscentedKalmanFilter(_ValveFilterBase):
     config
         Tuning; Q defaults to (4.117), R to the sensor variances (4.116); the model's
         supply pressure to ``config.supply_pressure``.
+
+    Attributes
+    ----------
+    compiled : bool
+        ``config.filter_backend == "compiled"``: a sample is one call of
+        :func:`~hydro_estimator.compiled.ukf_sample`, which updates ``x`` (4,), ``P`` (4, 4)
+        and ``sigmas_f`` (9, 4) in place.
     """
 
     def __init__(self, params: RigParams, config: EstimatorConfig | None = None) -> None:
@@ -261,6 +237,35 @@ class ValveUnscentedKalmanFilter(_ValveFilterBase):
         n = self._num_sigmas
         self._rows = np.zeros((n, N_STATES))
         self._work = make_workspace(n)
+        self.compiled = self.config.filter_backend == "compiled"
+        self._constants = pack_ukf_constants(self.points_fn.kappa, self.config.dt,
+                                             self.substeps, self.Wm, self.Wc,
+                                             pack_coefficients(self.coeffs))
+        # the compiled update's y, S (views of its scratch); filterpy keeps y[:m], S[:m, :m]
+        self._scratch, y, S = ukf_scratch(n)
+        self._innovations = [(y[:m], S[:m, :m]) for m in range(len(MEASURED) + 1)]
+        if self.compiled:  # compile (or load from numba's cache) now, not at the first sample
+            x0 = np.array([self.coeffs.x0, 0.0, 1.0, 1.0])
+            ukf_sample(x0, self.P0.copy(), 0.0, np.array([x0[0], 1.0, np.nan]), self.Q,
+                       self.R, MEASURED, self._constants, self.sigmas_f, self._scratch)
+
+    def _sample(self, z: Array, u: float) -> tuple[int, bool | None]:
+        """The compiled step (``filter_backend = "compiled"``: one call of
+        :func:`hydro_estimator.compiled.ukf_sample` on ``x``, ``P``, in place) or
+        filterpy's."""
+        if not self.compiled:
+            return super()._sample(z, u)
+        m, finite = ukf_sample(self.x, self.P, u, z, self.Q, self.R, MEASURED,
+                               self._constants, self.sigmas_f, self._scratch)
+        if m < 0:  # P lost positive definiteness: repair, predict again (as filterpy's path)
+            self._check(force=True)
+            m, finite = ukf_sample(self.x, self.P, u, z, self.Q, self.R, MEASURED,
+                                   self._constants, self.sigmas_f, self._scratch)
+            if m < 0:
+                raise np.linalg.LinAlgError("the UKF's covariance is not positive definite "
+                                            "after a repair")
+        self.y, self.S = self._innovations[m]
+        return m, finite
 
     def compute_process_sigmas(self, dt: float, fx: Any = None, **fx_args: Any) -> None:
         """Sigma points of (x, P) through f[] (4.100), all in one call of the model."""

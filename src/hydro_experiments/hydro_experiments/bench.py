@@ -4,19 +4,28 @@ Every figure is measured in one run next to its baseline:
 
 * **per-sample cost** [us] of the plant step (compiled batched RK4; baseline: the same
   right-hand side through :func:`scipy.integrate.solve_ivp` for the sample), the Kalman
-  filter step (baseline: filterpy's bare ``predict``/``update``, i.e. the wrapper's
-  overhead), the unscented Kalman filter step with every sigma point in one batched call
-  (baseline: stock filterpy, one model call per sigma point), the controller step
+  filter step, compiled (baselines: the estimator's ``filterpy`` backend,
+  ``kf_step_us_filterpy``, and filterpy's bare ``predict``/``update``), the unscented
+  Kalman filter step, compiled (baselines: the ``filterpy`` backend with every sigma
+  point in one batched call, ``ukf_step_us_filterpy``, and stock filterpy, one model
+  call per sigma point), the controller step
   (baseline: the same law as a numpy matrix product);
 * **offline real-time factor** of the closed-loop chirp for both drives (100 s; 10 s with
   ``quick``), and its scaling: a 10x longer run against a short one (time ratio, peak
   memory);
 * **lockstep graph throughput** [samples/s] for both drives, the nodes composed in one
-  process on the events executor (baselines: a process per node with the events
-  executor, and with rclpy's SingleThreadedExecutor: ``GRAPH_VARIANTS``);
+  process on the fast path (direct calls between them; baselines: the same process with
+  the samples through DDS, ``_dds``; a process per node with the events executor, and
+  with rclpy's SingleThreadedExecutor: ``GRAPH_VARIANTS``), and the fast path with the
+  recorder taking every topic (``lockstep_recorded_steps_per_s_*``); next to each, the
+  CPU time per sample of the plant's thread (the whole loop on the fast path);
 * **realtime loop** of both drives: latency from a sample's stamp to the arrival of
   its command (p50, p99, max [us]), missed 1 ms deadlines (ratio, longest run of misses)
-  over 30 s (5 s with ``quick``), the same three ways;
+  over 30 s (5 s with ``quick``), the same four ways, each next to the loop thread's CPU
+  time per sample as a fraction of the period (``loop_cpu_fraction``) and the host's
+  steal time during the run (``/proc/stat``, as a fraction of all CPU time:
+  ``steal_ratio``); and the DAQ bridge on its simulated card (``daq-sim``, composed on
+  the fast path, the bridge's loop driving the graph: ``daq_realtime_*``);
 * **memory** of a long lockstep run with the recorder (pump, composed, 60 s of samples;
   10 s with ``quick``): every process' resident set size, sampled once a second, from a quarter of
   the run to its end (growth [MiB] per node; the bag's size for comparison). Not part of
@@ -42,10 +51,10 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 from scipy.integrate import solve_ivp
 
+from hydro_analysis.runconfig import run_config
 from hydro_controller.laws import LawConfig, make_law
 from hydro_estimator import EstimatorConfig, PerSigmaPointUKF, make_estimator
 from hydro_experiments.launch import launch
-from hydro_experiments.runconfig import run_config
 from hydro_experiments.simulate import simulate
 from hydro_plant.linear import pump_offset_speeds
 from hydro_plant.model import N_STATES, rig_rhs
@@ -57,7 +66,10 @@ __all__ = ["run", "KEYS"]
 KEYS = ("plant_step_us", "kf_step_us", "ukf_step_us", "ukf_naive_step_us", "controller_step_us",
         "offline_rtf_pump", "offline_rtf_valve", "lockstep_steps_per_s_pump",
         "lockstep_steps_per_s_valve", "realtime_latency_p50_us", "realtime_latency_p99_us",
-        "realtime_missed_ratio")
+        "realtime_missed_ratio", "lockstep_recorded_steps_per_s_pump",
+        "lockstep_recorded_steps_per_s_valve", "daq_realtime_latency_p99_us",
+        "daq_realtime_missed_ratio", "loop_cpu_fraction", "realtime_steal_ratio")
+PROC_STAT = "/proc/stat"
 
 
 def _per_call_us(fn: Callable[[], Any], *, seconds: float, warmup: int = 50) -> float:
@@ -105,6 +117,11 @@ def micro(params: RigParams, *, seconds: float = 1.0) -> dict[str, Any]:
     kf.step(z, np.array([n1o, n2o]))
     speeds = np.array([n1o, n2o])
     out["kf_step_us"] = _per_call_us(lambda: kf.step(z, speeds), seconds=seconds)
+    filterpy_backend = EstimatorConfig(filter_backend="filterpy")
+    kf_filterpy = make_estimator(params, "pump", filterpy_backend)
+    kf_filterpy.step(z, speeds)
+    out["kf_step_us_filterpy"] = _per_call_us(lambda: kf_filterpy.step(z, speeds),
+                                              seconds=seconds)
     bare = KalmanFilter(dim_x=4, dim_z=3, dim_u=3)
     bare.F, bare.B, bare.H, bare.Q, bare.R = kf.kf.F, kf.kf.B, kf.kf.H, kf.kf.Q, kf.kf.R
     u3 = np.array([n1o, n2o, 1.0])
@@ -120,6 +137,10 @@ def micro(params: RigParams, *, seconds: float = 1.0) -> dict[str, Any]:
     ukf.step(zv, 0.1)
     naive.step(zv, 0.1)
     out["ukf_step_us"] = _per_call_us(lambda: ukf.step(zv, 0.1), seconds=seconds)
+    ukf_filterpy = make_estimator(params, "valve", filterpy_backend)
+    ukf_filterpy.step(zv, 0.1)
+    out["ukf_step_us_filterpy"] = _per_call_us(lambda: ukf_filterpy.step(zv, 0.1),
+                                               seconds=seconds)
     out["ukf_naive_step_us"] = _per_call_us(lambda: naive.step(zv, 0.1), seconds=seconds)
 
     law = make_law(params, "pump", LawConfig())
@@ -166,12 +187,49 @@ def offline(*, duration: float) -> dict[str, Any]:
     return out
 
 
-# How the graph runs in the graph sections: (suffix of the keys, executor, composed). The
-# first is the headline (the keys of KEYS): the nodes in one process on one executor; the
-# others are its baselines: a process per node, with the events executor and with
-# rclpy's SingleThreadedExecutor.
-GRAPH_VARIANTS = (("", "events", True), ("_separate", "events", False),
-                  ("_separate_single", "single", False))
+# How the graph runs in the graph sections: (suffix of the keys, executor, composed,
+# fast path). The first is the headline (the keys of KEYS), the default graph: the nodes
+# in one process, handing each other the samples by direct calls; the others are its
+# baselines: the same process with the samples through DDS (the composed graph before the
+# fast path), a process per node with the events executor and with rclpy's
+# SingleThreadedExecutor.
+GRAPH_VARIANTS = (("", "events", True, True), ("_dds", "events", True, False),
+                  ("_separate", "events", False, True),
+                  ("_separate_single", "single", False, True))
+RUN_FIGURES = ("latency_p50_us", "latency_p99_us", "latency_max_us", "missed_ratio",
+               "max_consecutive_misses", "loop_cpu_fraction", "steal_ratio")
+
+
+def cpu_jiffies(path: str = PROC_STAT) -> tuple[int, int] | None:
+    """(steal, total) of the host's ``cpu`` line of ``/proc/stat`` [clock ticks]: steal is
+    its 8th field, total the sum of the first 8 (user ... steal; guest time is counted in
+    user); None where there is no such file."""
+    try:
+        with open(path, encoding="ascii") as f:
+            fields = f.readline().split()
+    except OSError:
+        return None
+    if not fields or fields[0] != "cpu" or len(fields) < 9:
+        return None
+    values = [int(v) for v in fields[1:9]]
+    return values[7], sum(values)
+
+
+def steal_ratio(before: tuple[int, int] | None, after: tuple[int, int] | None) -> float:
+    """The fraction of the host's CPU time stolen (by the hypervisor) between two
+    :func:`cpu_jiffies` readings; NaN when unknown."""
+    if before is None or after is None or after[1] <= before[1]:
+        return math.nan
+    return (after[0] - before[0]) / (after[1] - before[1])
+
+
+def _launch_measured(config: Any, **kw: Any) -> dict[str, Any]:
+    """The source's statistics of a launch (empty when it failed), with the host's steal
+    ratio over the run (``steal_ratio``)."""
+    before = cpu_jiffies()
+    r = launch(config, **kw)
+    steal = steal_ratio(before, cpu_jiffies())
+    return {**r.plant_stats, "steal_ratio": steal} if r.ok else {}
 
 
 def _graph_runs(clock: str, reference: str, *, duration: float, workdir: Path
@@ -180,32 +238,59 @@ def _graph_runs(clock: str, reference: str, *, duration: float, workdir: Path
     (key: mode + suffix; empty when the run failed)."""
     out = {}
     for mode in ("pump", "valve"):
-        for suffix, executor, composed in GRAPH_VARIANTS:
+        for suffix, executor, composed, fast_path in GRAPH_VARIANTS:
             config = run_config(mode=mode, reference=reference, duration=duration)
-            r = launch(config, clock=clock, executor=executor, composed=composed,
-                       workdir=workdir / f"{clock}_{mode}{suffix}")
-            out[mode + suffix] = r.plant_stats if r.ok else {}
+            out[mode + suffix] = _launch_measured(
+                config, clock=clock, executor=executor, composed=composed,
+                fast_path=fast_path, workdir=workdir / f"{clock}_{mode}{suffix}")
     return out
 
 
 def lockstep(*, duration: float, workdir: Path) -> dict[str, Any]:
-    """Lockstep samples per second of each drive, composed and as separate processes."""
+    """Lockstep samples per second of each drive in each of ``GRAPH_VARIANTS``, and on
+    the fast path with the recorder taking every topic."""
     runs = _graph_runs("lockstep", "chirp", duration=duration, workdir=workdir)
-    return {f"lockstep_steps_per_s_{name}": s.get("steps_per_s", math.nan)
-            for name, s in runs.items()}
+    out = {f"lockstep_steps_per_s_{name}": s.get("steps_per_s", math.nan)
+           for name, s in runs.items()}
+    # the plant's thread: on the fast path, the whole loop's CPU time per sample (what a
+    # busy host does not change, unlike samples per second)
+    out.update({f"lockstep_cpu_us_per_sample_{name}": s.get("loop_cpu_us_per_sample", math.nan)
+                for name, s in runs.items()})
+    for mode in ("pump", "valve"):
+        config = run_config(mode=mode, reference="chirp", duration=duration)
+        s = _launch_measured(config, clock="lockstep", composed=True,
+                             record=workdir / f"recorded_{mode}_bag",
+                             workdir=workdir / f"lockstep_recorded_{mode}")
+        out[f"lockstep_recorded_steps_per_s_{mode}"] = s.get("steps_per_s", math.nan)
+    return out
+
+
+def _worst(out: dict[str, Any], prefix: str, key: str, names: tuple[str, ...]) -> float:
+    values = [out[f"{prefix}{key}_{n}"] for n in names]
+    return max(values) if not any(math.isnan(v) for v in values) else math.nan
 
 
 def realtime(*, duration: float, workdir: Path) -> dict[str, Any]:
-    """Realtime latency and missed deadlines of each drive, composed and as separate
-    processes."""
+    """Realtime latency, missed deadlines, the loop's CPU time and the host's steal of
+    each drive in each of ``GRAPH_VARIANTS``, and of the DAQ bridge on its simulated card
+    (composed, on the fast path: :mod:`hydro_daq.direct`); the headline figures are the
+    worst drive's of the default graph."""
     out: dict[str, Any] = {}
     runs = _graph_runs("realtime", "sine", duration=duration, workdir=workdir)
+    for mode in ("pump", "valve"):
+        config = run_config(mode=mode, reference="sine", duration=duration)
+        runs[f"daq_{mode}"] = _launch_measured(config, clock="realtime", source="daq-sim",
+                                               composed=True, fast_path=True,
+                                               workdir=workdir / f"realtime_daq_{mode}")
     for name, s in runs.items():
-        for key in ("latency_p50_us", "latency_p99_us", "latency_max_us", "missed_ratio",
-                    "max_consecutive_misses"):
-            out[f"realtime_{key}_{name}"] = s.get(key, math.nan)
+        for key in RUN_FIGURES:
+            out[f"realtime_{key}_{name}"] = float(s.get(key, math.nan))
     for key in ("latency_p50_us", "latency_p99_us", "missed_ratio", "max_consecutive_misses"):
-        out[f"realtime_{key}"] = max(out[f"realtime_{key}_pump"], out[f"realtime_{key}_valve"])
+        out[f"realtime_{key}"] = _worst(out, "realtime_", key, ("pump", "valve"))
+    out["loop_cpu_fraction"] = _worst(out, "realtime_", "loop_cpu_fraction", ("pump", "valve"))
+    out["realtime_steal_ratio"] = _worst(out, "realtime_", "steal_ratio", ("pump", "valve"))
+    for key in ("latency_p99_us", "missed_ratio"):
+        out[f"daq_realtime_{key}"] = _worst(out, "realtime_", key, ("daq_pump", "daq_valve"))
     return out
 
 

@@ -4,7 +4,9 @@ A graph started by a test or by ``hydro faults`` must not receive the DDS traffi
 other graph on the machine (another test, another pytest run, a user's ``hydro launch``).
 Each caller takes a domain id with :func:`lease_domain`: an exclusive, non-blocking
 ``flock`` on ``<tmp>/hydro-servo-domains/<id>.lock``, held until the lease is released
-(or the process dies: the kernel drops the lock). Every process started for the lease
+(or the process dies: the kernel drops the lock); an id that a running process still has
+as its ``ROS_DOMAIN_ID`` (a released lease's leftover nodes) is not handed out either.
+Every process started for the lease
 gets :meth:`DomainLease.env`: that ``ROS_DOMAIN_ID``, ``ROS_AUTOMATIC_DISCOVERY_RANGE=
 LOCALHOST`` (DDS stays on this host) and no ``ROS_STATIC_PEERS``.
 
@@ -15,6 +17,7 @@ the same time never share one.
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import os
 import tempfile
@@ -24,7 +27,8 @@ from types import TracebackType
 
 from hydro_msgs_py.errors import HydroError
 
-__all__ = ["DOMAINS", "LOCK_DIR", "DomainLease", "DomainError", "lease_domain", "local_env"]
+__all__ = ["DOMAINS", "LOCK_DIR", "DomainLease", "DomainError", "domains_of_running_processes",
+           "lease_domain", "local_env"]
 
 DOMAINS = range(140, 233)
 """Domain ids handed out (valid ROS 2 ids, above the ones people use by hand)."""
@@ -93,11 +97,39 @@ class DomainLease:
         return f"DomainLease(domain={self.domain}, held={self._fd is not None})"
 
 
-def lease_domain(*, lock_dir: Path | None = None) -> DomainLease:
+def domains_of_running_processes(proc: Path = Path("/proc")) -> set[int]:
+    """The ``ROS_DOMAIN_ID`` of every running process whose environment this user can
+    read (``/proc/<pid>/environ``; empty where there is no ``/proc``).
+
+    A lease is released when its holder is done, not when the processes started for it
+    have ended: the nodes of a graph run in sessions of their own, and a launcher killed
+    after a timeout leaves them running. Such a domain stays taken while they run, so the
+    next lease never puts a new graph beside them.
+    """
+    used: set[int] = set()
+    try:
+        entries = [e.name for e in os.scandir(proc) if e.name.isdigit()]
+    except OSError:
+        return used
+    for pid in entries:
+        try:
+            environ = (proc / pid / "environ").read_bytes()
+        except OSError:  # gone, or another user's
+            continue
+        for var in environ.split(b"\0"):
+            if var.startswith(b"ROS_DOMAIN_ID="):
+                with contextlib.suppress(ValueError):
+                    used.add(int(var[len(b"ROS_DOMAIN_ID="):]))
+                break
+    return used
+
+
+def lease_domain(*, lock_dir: Path | None = None, domains: range = DOMAINS) -> DomainLease:
     """Lock a domain id no other user of this module holds.
 
     The search starts at an id derived from the process id, so concurrent processes
-    rarely try the same ids first.
+    rarely try the same ids first. ``domains``: the ids to choose from (default
+    :data:`DOMAINS`).
 
     Raises
     ------
@@ -106,15 +138,18 @@ def lease_domain(*, lock_dir: Path | None = None) -> DomainLease:
     """
     directory = LOCK_DIR if lock_dir is None else Path(lock_dir)
     directory.mkdir(exist_ok=True)
-    start = os.getpid() % len(DOMAINS)
-    for i in range(len(DOMAINS)):
-        domain = DOMAINS[(start + i) % len(DOMAINS)]
+    start = os.getpid() % len(domains)
+    for i in range(len(domains)):
+        domain = domains[(start + i) % len(domains)]
         fd = os.open(directory / f"{domain}.lock", os.O_CREAT | os.O_RDWR, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(fd)
             continue
+        if domain in domains_of_running_processes():  # a released lease's leftovers
+            os.close(fd)
+            continue
         return DomainLease(domain, fd)
-    raise DomainError(f"no free ROS domain id (allowed: {DOMAINS.start}-{DOMAINS.stop - 1}, "
+    raise DomainError(f"no free ROS domain id (allowed: {domains.start}-{domains.stop - 1}, "
                       f"all locked in {str(directory)!r})")

@@ -1,7 +1,7 @@
 """The experiments of chapter 5 on the node graph: plan, run, record, analyse, report.
 
 :func:`plan_experiment` turns the user's options into an
-:class:`~hydro_experiments.runspec.ExperimentPlan` whose defaults are the thesis' tests:
+:class:`~hydro_analysis.runspec.ExperimentPlan` whose defaults are the thesis' tests:
 
 ==========  ==========================================================  ====================
 experiment  runs (defaults)                                             bags
@@ -15,8 +15,16 @@ openloop    pump: 10 V decaying sweep 10 -> 0.1 Hz, 70 s (5.4.2);       ``bag``
 leakage     pump drive held at 50 mm (closed loop, 2 Hz design) at      ``bag_p8MPa``,
             pressure sums 8, 12, 16 MPa, 10 s each, noise seeds         ``bag_p12MPa``...
             seed, seed + 1, ... (5.1.1)
-friction    chirp 5 mm 0.1 -> 4 Hz over 66 s around 50 mm,              ``bag``
-            proportional law K_p = 1 rev/(s mm), 12 MPa (5.1.2)
+friction    chirp 5 mm 0.1 -> 4 Hz over 66 s around 50 mm,              ``bag_friction``,
+            proportional law K_p = 1 rev/(s mm), 12 MPa (5.1.2), and    ``bag_friction_p12.3MPa``
+            the same at 3 more pressure sums that dither the pressure   ...
+            transducers' resolution (per-direction friction; one
+            sweep, ``bag``, without a resolution step or with
+            ``p_sums=(12,)``)
+identify    square wave 10 mm at 0.5 Hz around 50 mm, 2 Hz design,      ``bag``
+            100 s (``excitation="step_chirp"``: plus a 4 mm chirp
+            0.1 -> 5 Hz); the online identifier (hydro_estimator.identify)
+            runs over the recorded measurements and commands
 compare     both drives: the step (6 s, 2 Hz design) and the chirp      ``bag_pump_step``,
             (30 s by default, 5 Hz design)                              ``bag_valve_closedloop``
                                                                         ...
@@ -28,71 +36,53 @@ compare     both drives: the step (6 s, 2 Hz design) and the chirp      ``bag_pu
 :func:`run_experiment` launches every run on the graph
 (:func:`~hydro_experiments.launch.launch`: lockstep clock for the simulator, realtime for
 the DAQ sources), records each into its bag and writes ``run.json``;
-:func:`analyse_directory` reads the bags back and writes ``metrics.json``, the PNG
+:func:`~hydro_analysis.analyze.analyse_directory` reads the bags back and writes ``metrics.json``, the PNG
 figures and ``report.html``. ``hydro analyze`` runs the same analysis
 (:func:`analyse_path`), so an experiment's bags give the experiment's metrics.
 """
 
 from __future__ import annotations
 
-import json
 import shutil
-from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from hydro_experiments.evaluate import RunResult, analyse_run, clean_json, summarise
-from hydro_experiments.report import experiment_figures, run_figures, write_report
-from hydro_experiments.report.figures import FigureInfo
-from hydro_experiments.report.html import describe_reference
-from hydro_experiments.runspec import (
-    EXPERIMENT_OF_ANALYSIS,
+from hydro_analysis.analyze import METRICS_FILE, REPORT_FILE, Progress
+from hydro_analysis.identification import dithered_pressure_sums
+from hydro_analysis.report.html import describe_reference
+from hydro_analysis.runspec import (
     EXPERIMENTS,
+    OPTIONS_TAG,
     RUN_FILE,
     ExperimentError,
     ExperimentPlan,
     RunSpec,
-    infer_run_spec,
     read_plan,
     write_plan,
 )
-from hydro_msgs_py.errors import HydroError
-from hydro_plant.params import RigParams, load_params, params_to_yaml
+from hydro_plant.changes import parse_options
+from hydro_plant.params import load_params, params_to_yaml
 
-__all__ = ["ExperimentError", "LaunchFailed", "Analysis", "plan_experiment", "run_experiment",
-           "analyse_directory", "analyse_path", "load_run", "DEFAULTS", "METRICS_FILE",
-           "REPORT_FILE"]
+__all__ = ["ExperimentError", "LaunchFailed", "plan_experiment", "run_experiment", "DEFAULTS"]
 
-METRICS_FILE = "metrics.json"
-REPORT_FILE = "report.html"
 LOG_DIR = "logs"
 LEAKAGE_P_SUMS = (8.0, 12.0, 16.0)  # [MPa]
+IDENTIFY_EXCITATIONS = ("step", "step_chirp")
 DEFAULTS: dict[str, dict[str, Any]] = {
     "step": {"duration": 6.0, "bandwidth": 2.0},
     "closedloop": {"duration": 100.0, "bandwidth": 5.0},
     "openloop": {"duration": {"pump": 70.0, "valve": 100.0}},
     "leakage": {"duration": 10.0, "bandwidth": 2.0},
-    "friction": {"duration": 66.0, "p_sum": 12.0, "proportional_gain": 1.0},
+    "friction": {"duration": 66.0, "p_sum": 12.0, "proportional_gain": 1.0, "sweeps": 4},
+    "identify": {"duration": 100.0, "bandwidth": 2.0},
     "compare": {"duration": 30.0, "step_duration": 6.0, "step_bandwidth": 2.0,
                 "bandwidth": 5.0},
 }
-Progress = Callable[[str], None]
 
 
 class LaunchFailed(ExperimentError):
     """A run of the experiment did not run to its end on the graph."""
-
-
-@dataclass
-class Analysis:
-    """What an analysis wrote."""
-
-    metrics: dict[str, Any]
-    results: list[RunResult]
-    figures: list[str]
-    report: Path
-    metrics_file: Path
 
 
 # --------------------------------------------------------------------------- planning
@@ -107,7 +97,10 @@ def plan_experiment(kind: str, *, mode: str | None = None, bandwidth: float | No
                     p_sum: float = 12.0, supply_pressure: float = 8.3,
                     p_sums: tuple[float, ...] | None = None,
                     step_duration: float | None = None,
-                    design: str = "continuous") -> ExperimentPlan:
+                    design: str = "continuous",
+                    changes: tuple[str, ...] = (),
+                    plant_options: tuple[str, ...] = (),
+                    excitation: str = "step") -> ExperimentPlan:
     """The runs of an experiment with the thesis' defaults (see the module docstring).
 
     Parameters
@@ -128,9 +121,25 @@ def plan_experiment(kind: str, *, mode: str | None = None, bandwidth: float | No
     p_sum, supply_pressure
         Pump drive pressure sum [MPa] / valve supply pressure [MPa].
     p_sums
-        Leakage: the pressure sums of the operating points [MPa].
+        Leakage: the pressure sums of the operating points [MPa]; friction: of the
+        sweeps (default :func:`~hydro_analysis.identification.dithered_pressure_sums`
+        of ``p_sum``).
     step_duration
         Compare: the step runs' record length [s] (default 6 s).
+    changes
+        Identify, simulated rig: its parameter changes during the run, each
+        ``T:SECTION.KEY=VALUE`` (:mod:`hydro_plant.changes`; a worn pump:
+        ``30:pump_circuit.internal_leakage_mm3_per_s_MPa=2194``).
+    excitation
+        Identify: the closed loop's reference, ``step`` (the 10 mm square wave) or
+        ``step_chirp`` (the same plus a 4 mm chirp 0.1 -> 5 Hz over the run,
+        :class:`~hydro_controller.references.Reference`).
+    plant_options
+        Compare: rig parameters ``SECTION.KEY=VALUE`` (the future-work options of 6.3,
+        e.g. ``pump_circuit.motor_dead_band_rpm=5``); each drive whose sections they change
+        (``load``, ``oil`` and its own circuit's) runs its step and chirp a second time on
+        the rig with them (runs
+        ``<drive>_options_step`` / ``_closedloop``), next to the plain model.
     """
     if kind not in EXPERIMENTS:
         raise ExperimentError(f"experiment = {kind!r} is not allowed "
@@ -143,8 +152,16 @@ def plan_experiment(kind: str, *, mode: str | None = None, bandwidth: float | No
     common: dict[str, Any] = {"seed": seed, "design": design,
                               "supply_pressure": supply_pressure}
     notes: list[str] = []
-    if kind in ("step", "closedloop", "openloop") and mode is None:
+    if kind in ("step", "closedloop", "openloop", "identify") and mode is None:
         raise ExperimentError(f"experiment {kind} needs --mode (allowed: pump, valve)")
+    if changes and (kind != "identify" or source != "sim"):
+        raise ExperimentError(f"--change is for the identify experiment on the simulated rig "
+                              f"(got experiment {kind}, source {source})")
+    if excitation not in IDENTIFY_EXCITATIONS:
+        raise ExperimentError(f"excitation = {excitation!r} is not allowed "
+                              f"(allowed: {', '.join(IDENTIFY_EXCITATIONS)})")
+    if plant_options and kind != "compare":
+        raise ExperimentError(f"--plant-option is for the compare experiment (got {kind})")
     if kind == "leakage" and mode not in (None, "pump"):
         raise ExperimentError("the leakage identification is of the pump drive (5.1.1) "
                               "(allowed: --mode pump)")
@@ -153,8 +170,9 @@ def plan_experiment(kind: str, *, mode: str | None = None, bandwidth: float | No
     d = DEFAULTS[kind]
     runs: list[RunSpec] = []
 
-    def add(name: str, analysis: str, bag: str, options: dict[str, Any]) -> None:
-        runs.append(RunSpec(name, analysis, bag, options, params_yaml))
+    def add(name: str, analysis: str, bag: str, options: dict[str, Any],
+            rig_yaml: str = params_yaml) -> None:
+        runs.append(RunSpec(name, analysis, bag, options, rig_yaml))
 
     if kind == "step":
         add("step", "step", "bag", _options(mode, "step", duration or d["duration"],  # type: ignore[arg-type]
@@ -179,21 +197,53 @@ def plan_experiment(kind: str, *, mode: str | None = None, bandwidth: float | No
                 _options("pump", "hold", duration or d["duration"],
                          bandwidth=bandwidth or d["bandwidth"], p_sum=float(ps),
                          **{**common, "seed": seed + i}))
+    elif kind == "identify":
+        add("identify", "identify", "bag",
+            _options(mode, excitation, duration or d["duration"],  # type: ignore[arg-type]
+                     bandwidth=bandwidth or d["bandwidth"], amplitude=amplitude, p_sum=p_sum,
+                     changes=list(changes) or None, **common))
     elif kind == "friction":
-        add("friction", "friction", "bag",
-            _options(mode, "friction", duration or d["duration"], law="proportional",  # type: ignore[arg-type]
-                     proportional_gain=d["proportional_gain"], amplitude=amplitude,
-                     p_sum=p_sum, **common))
+        sums = p_sums or dithered_pressure_sums(p_sum, params=rig, count=d["sweeps"])
+        for i, ps in enumerate(sums):
+            if not 0 < ps <= 40:
+                raise ExperimentError(f"pressure sum {ps!r} MPa is out of range "
+                                      f"(allowed: > 0 to 40)")
+            # the thesis' sweep first ("friction"), then the dither sweeps, each its own noise
+            name = "friction" if i == 0 else f"friction_p{ps:g}MPa"
+            add(name, "friction", "bag" if len(sums) == 1 else f"bag_{name}",
+                _options(mode, "friction", duration or d["duration"], law="proportional",  # type: ignore[arg-type]
+                         proportional_gain=d["proportional_gain"], amplitude=amplitude,
+                         p_sum=float(ps), **{**common, "seed": seed + i}))
+        if len(sums) > 1:
+            notes.append(f"The friction sweep runs at {len(sums)} pressure sums "
+                         f"({', '.join(f'{ps:g}' for ps in sums)} MPa) that shift the chamber "
+                         f"pressures by fractions of the transducers' "
+                         f"{rig.sensors.pressure_resolution_MPa:g} MPa resolution; the "
+                         f"per-direction friction is fitted to all of them pooled "
+                         f"(--p-sums {p_sum:g} runs the thesis' single sweep).")
     else:  # compare
         chirp = duration or d["duration"]
+        optioned = parse_options(plant_options, rig)
         for m in ("pump", "valve"):
-            add(f"{m}_step", "step", f"bag_{m}_step",
-                _options(m, "step", step_duration or d["step_duration"],
-                         bandwidth=d["step_bandwidth"],
-                         p_sum=p_sum, **common))
-            add(f"{m}_closedloop", "closedloop", f"bag_{m}_closedloop",
-                _options(m, "chirp", chirp, bandwidth=bandwidth or d["bandwidth"], p_sum=p_sum,
-                         **common))
+            variants = [("", params_yaml)]
+            if any(getattr(optioned, section) != getattr(rig, section)
+                   for section in ("load", "oil", f"{m}_circuit")):  # this drive's sections
+                variants.append((OPTIONS_TAG, params_to_yaml(optioned)))
+            for tag, rig_yaml in variants:
+                add(f"{m}{tag}_step", "step", f"bag_{m}{tag}_step",
+                    _options(m, "step", step_duration or d["step_duration"],
+                             bandwidth=d["step_bandwidth"], p_sum=p_sum, **common), rig_yaml)
+                add(f"{m}{tag}_closedloop", "closedloop", f"bag_{m}{tag}_closedloop",
+                    _options(m, "chirp", chirp, bandwidth=bandwidth or d["bandwidth"],
+                             p_sum=p_sum, **common), rig_yaml)
+        if plant_options and len(runs) == 4:
+            raise ExperimentError(f"--plant-option {', '.join(plant_options)} changes "
+                                  f"neither drive's model (allowed: values that differ from the "
+                                  f"rig's in load, oil, pump_circuit or valve_circuit)")
+        if plant_options:
+            notes.append(f"With --plant-option {' '.join(plant_options)}: the drives whose "
+                         f"model it changes run their step and chirp again on that rig "
+                         f"(runs *{OPTIONS_TAG}_*), reported next to the plain model.")
         if chirp != 100.0:
             notes.append(f"The chirp runs {chirp:g} s (0.1 -> 10 Hz) instead of the thesis' "
                          f"100 s, to keep the comparison short on a small machine; "
@@ -205,9 +255,14 @@ def plan_experiment(kind: str, *, mode: str | None = None, bandwidth: float | No
                                 "seed": seed}
     if bandwidth is not None:
         settings["bandwidth_hz"] = bandwidth
+    if changes:
+        settings["changes"] = list(changes)
+    if plant_options:
+        settings["plant_options"] = list(plant_options)
     if duration is not None:
         settings["duration_s"] = duration
-    if kind in ("step", "closedloop", "openloop", "leakage", "friction") and duration is None:
+    if kind in ("step", "closedloop", "openloop", "leakage", "friction", "identify") \
+            and duration is None:
         full = d["duration"] if not isinstance(d["duration"], dict) else d["duration"][mode]
         settings["duration_s"] = full
     settings["notes"] = notes
@@ -238,7 +293,9 @@ def _prepare(out: Path, plan: ExperimentPlan) -> None:
 
 
 def run_experiment(plan: ExperimentPlan, out: str | Path, *, source: str = "sim",
-                   progress: Progress | None = None, executor: str = "events") -> ExperimentPlan:
+                   progress: Progress | None = None, executor: str = "events",
+                   foxglove: int | None = None, show_samples: bool = False,
+                   composed: bool | None = None) -> ExperimentPlan:
     """Run every run of ``plan`` on the node graph, recording ``out/<bag>``.
 
     Parameters
@@ -251,6 +308,15 @@ def run_experiment(plan: ExperimentPlan, out: str | Path, *, source: str = "sim"
         realtime clock).
     progress
         Called with one line per run (start and end).
+    foxglove
+        Also run the live view (``foxglove_node``) with every run, on this port (0: any
+        free one); a Foxglove client reconnects to each run's graph.
+    show_samples
+        Show each run's progress in samples (:mod:`hydro_experiments.progress`: a bar
+        on a terminal, start and end lines otherwise).
+    composed
+        The loop's nodes in one process (True), each its own (False); None: the
+        launch's default (:func:`~hydro_experiments.launch.composed_by_default`).
 
     Returns
     -------
@@ -263,6 +329,7 @@ def run_experiment(plan: ExperimentPlan, out: str | Path, *, source: str = "sim"
         When a run fails (the bags recorded so far and ``run.json`` are kept).
     """
     from hydro_experiments.launch import launch
+    from hydro_experiments.progress import sample_progress
 
     out = Path(out)
     _prepare(out, plan)
@@ -274,8 +341,11 @@ def run_experiment(plan: ExperimentPlan, out: str | Path, *, source: str = "sim"
         config = spec.config()
         say(f"run {i}/{len(plan.runs)} {spec.name}: {config.mode} drive, "
             f"{describe_reference(config.reference)}, {config.duration:g} s ({clock})")
-        result = launch(config, clock=clock, source=source, record=out / spec.bag,
-                        workdir=out / LOG_DIR / spec.name, executor=executor)
+        with sample_progress(f"run {i}/{len(plan.runs)} {spec.name}", config.duration,
+                             enabled=show_samples) as samples_done:
+            result = launch(config, clock=clock, source=source, record=out / spec.bag,
+                            workdir=out / LOG_DIR / spec.name, executor=executor,
+                            composed=composed, foxglove=foxglove, progress=samples_done)
         samples = int(result.plant_stats.get("samples", 0))
         launched[spec.name] = {"ok": result.ok, "wall_time_s": round(result.wall_time_s, 3),
                                "clock": clock, "source": source, "samples": samples,
@@ -290,122 +360,3 @@ def run_experiment(plan: ExperimentPlan, out: str | Path, *, source: str = "sim"
     plan = replace(plan, launch=launched)
     write_plan(plan, out)
     return plan
-
-
-# --------------------------------------------------------------------------- analysis
-def load_run(bag: str | Path) -> tuple[dict[str, Any], dict[str, dict[str, str]]]:
-    """The records of a bag and the last diagnostics of each node (``{name: {key: value}}``)."""
-    from hydro_experiments.bag import BagReader
-    from hydro_experiments.records import records_from_bag
-    from hydro_msgs_py.interface import DIAGNOSTICS
-
-    records = records_from_bag(bag)
-    diagnostics: dict[str, dict[str, str]] = {}
-    with BagReader(bag) as reader:
-        if any(c.topic == DIAGNOSTICS for c in reader.connections):
-            for message in reader.messages(topics=[DIAGNOSTICS]):
-                for status in reader.deserialize(message).status:
-                    diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
-    return records, diagnostics
-
-
-def _clean_output(out: Path) -> None:
-    old = out / METRICS_FILE
-    if old.is_file():
-        try:
-            names = json.loads(old.read_text(encoding="utf-8")).get("figures", [])
-        except (OSError, json.JSONDecodeError):
-            names = []
-        for name in names:
-            p = out / Path(str(name)).name
-            if p.suffix == ".png" and p.is_file():
-                p.unlink()
-
-
-def _analyse(plan: ExperimentPlan, bags: dict[str, Path], out: Path,
-             progress: Progress | None) -> Analysis:
-    say = progress or (lambda _line: None)
-    out.mkdir(parents=True, exist_ok=True)
-    _clean_output(out)
-    results = []
-    for spec in plan.runs:
-        say(f"analyse {spec.name}: {bags[spec.name]}")
-        records, diagnostics = load_run(bags[spec.name])
-        results.append(analyse_run(spec, records, diagnostics=diagnostics))
-    summary = summarise(plan.kind, results)
-    single = len(plan.runs) == 1
-    per_run: dict[str, list[FigureInfo]] = {}
-    for res in results:
-        per_run[res.spec.name] = run_figures(res, out, prefix="" if single else
-                                             f"{res.spec.name}_")
-    exp_figs = experiment_figures(plan.kind, results, summary, out)
-    figures = [f.file for f in exp_figs] + [f.file for fs in per_run.values() for f in fs]
-    settings = {k: v for k, v in plan.settings.items() if k not in ("clock",)}
-    metrics = clean_json({"format": "hydro-metrics/1", "experiment": plan.kind,
-                          "settings": settings, **summary,
-                          "runs": {r.spec.name: r.metrics for r in results},
-                          "figures": figures})
-    metrics_file = out / METRICS_FILE
-    metrics_file.write_text(json.dumps(metrics, indent=1) + "\n", encoding="utf-8")
-    report = write_report(out / REPORT_FILE, plan=plan, results=results, summary=summary,
-                          run_figures=per_run, experiment_figures=exp_figs)
-    say(f"wrote {metrics_file}, {report} and {len(figures)} figures")
-    return Analysis(metrics=metrics, results=results, figures=figures, report=report,
-                    metrics_file=metrics_file)
-
-
-def analyse_directory(directory: str | Path, *, out: str | Path | None = None,
-                      progress: Progress | None = None) -> Analysis:
-    """Analyse the experiment recorded in ``directory`` (its ``run.json`` and bags); the
-    metrics, figures and report go to ``out`` (default: ``directory``)."""
-    directory = Path(directory)
-    plan = read_plan(directory)
-    bags = {r.name: directory / r.bag for r in plan.runs}
-    return _analyse(plan, bags, Path(out) if out is not None else directory, progress)
-
-
-def analyse_path(path: str | Path, out: str | Path, *, kind: str | None = None,
-                 params: str | None = None, bandwidth: float | None = None,
-                 progress: Progress | None = None) -> Analysis:
-    """``hydro analyze``: an experiment directory, one of its bags, or a foreign bag.
-
-    * a directory with ``run.json``: the whole experiment (:func:`analyse_directory`);
-    * a bag whose parent has ``run.json`` listing it: that run, as recorded (a
-      single-run experiment's bag gives the experiment's metrics);
-    * any other bag: the run is inferred (:func:`~hydro_experiments.runspec.infer_run_spec`;
-      ``kind``, ``params``, ``bandwidth`` override what is inferred).
-    """
-    path = Path(path)
-    out = Path(out)
-    if (path / RUN_FILE).is_file():
-        if kind or params or bandwidth:
-            raise ExperimentError("--kind, --params and --bandwidth apply to bags without "
-                                  "run.json; this is an experiment directory")
-        return analyse_directory(path, out=out, progress=progress)
-    if not (path / "metadata.yaml").is_file() and not any(path.glob("*.mcap")):
-        raise ExperimentError(f"{str(path)!r} is neither an experiment directory (run.json) "
-                              f"nor a bag (metadata.yaml)")
-    parent = path.parent
-    if (parent / RUN_FILE).is_file() and not (kind or params or bandwidth):
-        try:
-            plan = read_plan(parent).only(path.name)
-        except ExperimentError:
-            plan = None
-        if plan is not None:
-            return _analyse(plan, {plan.runs[0].name: path}, out, progress)
-    records, diagnostics = load_run(path)
-    rig: RigParams = load_params(params)
-    spec = infer_run_spec(records, bag=path.name, diagnostics=diagnostics, params=rig,
-                          kind=kind, bandwidth=bandwidth)
-    plan = ExperimentPlan(kind=EXPERIMENT_OF_ANALYSIS[spec.analysis],
-                          settings={"experiment": EXPERIMENT_OF_ANALYSIS[spec.analysis],
-                                    "mode": spec.mode, "source": records["meta"].get("source"),
-                                    "params": params or "defaults", "bag": str(path),
-                                    "notes": [f"Run inferred from the bag: "
-                                              f"{', '.join(spec.inferred)}."]},
-                          runs=(spec,))
-    try:
-        return _analyse(plan, {spec.name: path}, out, progress)
-    except HydroError as err:
-        raise ExperimentError(f"{err} (inferred: {spec.analysis} run of the {spec.mode} "
-                              f"drive; --kind, --params or --bandwidth may help)") from None

@@ -8,7 +8,8 @@ the calling process, and keeps what a fault scenario needs to judge a run:
   list (``hydro<node>``);
 * optionally every ``/hydro/daq/outputs`` message (what the bridge wrote), the true rod
   position of ``/hydro/sim/state``, the estimates (``/hydro/estimate`` and the filtered
-  pressures), and the newest sample stamp of ``/hydro/rod/position``;
+  pressures), every command on the mode's command topic (whoever sent it), and the
+  newest sample stamp of ``/hydro/rod/position``;
 * optionally a stand-in controller (``responder``) answering each new sample with
   commands;
 * publishers for injecting messages on any topic (:meth:`Probe.publisher`) and the
@@ -31,6 +32,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
@@ -74,9 +76,9 @@ class Probe:
         Stand-in controller: called for every new rod-position sample.
     clock
         The graph's clock (QoS of the sample subscription).
-    outputs, truth, estimates, samples
+    outputs, truth, estimates, commands, samples
         Keep ``/hydro/daq/outputs`` messages, the true rod position, the estimates, the
-        newest sample stamp.
+        commands of every publisher of the command topic, the newest sample stamp.
     clock_samples
         Lockstep: take the newest sample stamp from ``/clock`` (every 10 ms of sample
         time) instead of subscribing to the rod position (a subscriber the source would
@@ -93,6 +95,11 @@ class Probe:
     truth : list of (stamp_ns, x_m, received_ns)
     estimates : list of (stamp_ns, values)
         ``values``: position, velocity, effort of the estimate, or the filtered pressure.
+    commands : list of (stamp_ns, values, received_ns, sequence)
+        ``values``: the command's position, velocity and effort (pump speeds [rad/s] or
+        the spool command [V]);
+        ``sequence``: its publisher's sequence number (DDS: one count per publisher,
+        from 1, which tells two publishers' commands apart).
     newest_sample_ns : int or None
     lock : threading.Lock
         Guards the lists (copy them under it).
@@ -101,7 +108,7 @@ class Probe:
     def __init__(self, mode: str = "pump", *, node: str = "/daq",
                  responder: Responder | None = None, clock: str = "lockstep",
                  outputs: bool = True, truth: bool = False, estimates: bool = False,
-                 samples: bool = False, clock_samples: bool = False,
+                 commands: bool = False, samples: bool = False, clock_samples: bool = False,
                  domain_id: int | None = None) -> None:
         self.mode = mode
         self.node_name = node if node.startswith("/") else "/" + node
@@ -118,6 +125,7 @@ class Probe:
         self.outputs: list[tuple[int, tuple[str, ...], tuple[float, ...], int]] = []
         self.truth: list[tuple[int, float, int]] = []
         self.estimates: list[tuple[int, tuple[float, ...]]] = []
+        self.commands: list[tuple[int, tuple[float, ...], int, int]] = []
         self.samples: list[int] = []
         self.newest_sample_ns: int | None = None
         self._publishers: dict[str, Any] = {}
@@ -125,12 +133,21 @@ class Probe:
         n.create_subscription(DiagnosticArray, hi.DIAGNOSTICS, self._on_diag, hi.DIAGNOSTICS_QOS)
         if outputs:
             n.create_subscription(JointState, hi.DAQ_OUTPUTS, self._on_outputs, hi.SUBSCRIBE_QOS)
-        if truth:
-            n.create_subscription(JointState, hi.SIM_STATE, self._on_truth, hi.SUBSCRIBE_QOS)
+        if truth:  # the writer's history too: a probe that joins a lockstep run after
+            # its start (it does not wait for the probe) still sees it from the first sample
+            n.create_subscription(JointState, hi.SIM_STATE, self._on_truth, hi.DATA_QOS)
         if estimates:
             n.create_subscription(JointState, hi.ESTIMATE, self._on_estimate, hi.SUBSCRIBE_QOS)
             for topic in (hi.ESTIMATE_PRESSURE_A, hi.ESTIMATE_PRESSURE_B):
                 n.create_subscription(FluidPressure, topic, self._on_pressure, hi.SUBSCRIBE_QOS)
+        self._command_executor = None
+        if commands:  # the events executor passes no message info: a node of their own
+            self._command_node = rclpy.create_node(
+                f"hydro_probe_commands_{id(self):x}_{_PROBE_COUNT[0]}", context=self.context)
+            self._command_node.create_subscription(JointState, hi.command_topic(mode),
+                                                   self._on_command, hi.SUBSCRIBE_QOS)
+            self._command_executor = SingleThreadedExecutor(context=self.context)
+            self._command_executor.add_node(self._command_node)
         self.responder = responder
         self.pub_cmd = None
         if responder is not None:
@@ -144,13 +161,17 @@ class Probe:
             n.create_subscription(Clock, hi.CLOCK, self._on_clock, hi.CLOCK_QOS)
         self.params = n.create_client(SetParameters, f"{self.node_name}/set_parameters")
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, name="hydro-probe", daemon=True)
-        self._thread.start()
+        self._threads = [threading.Thread(target=self._spin, args=(executor,),
+                                          name="hydro-probe", daemon=True)
+                         for executor in (self.executor, self._command_executor)
+                         if executor is not None]
+        for thread in self._threads:
+            thread.start()
 
-    def _spin(self) -> None:
+    def _spin(self, executor: Any) -> None:
         while not self._stop.is_set() and self.context.ok():
             try:
-                self.executor.spin_once(timeout_sec=0.05)
+                executor.spin_once(timeout_sec=0.05)
             except Exception:  # noqa: BLE001 - the context went down while closing
                 if self._stop.is_set() or not self.context.ok():
                     return
@@ -185,6 +206,12 @@ class Probe:
         with self.lock:
             self.estimates.append((hi.stamp_ns(msg.header.stamp), (msg.fluid_pressure,)))
 
+    def _on_command(self, msg: JointState, info: Any) -> None:
+        with self.lock:
+            self.commands.append((hi.stamp_ns(msg.header.stamp),
+                                  (*msg.position, *msg.velocity, *msg.effort),
+                                  time.time_ns(), int(info["publication_sequence_number"])))
+
     def _on_clock(self, msg: Any) -> None:
         ns = hi.stamp_ns(msg.clock)
         with self.lock:
@@ -211,6 +238,12 @@ class Probe:
             pub = self._publishers[topic] = self.node.create_publisher(
                 msg_type, topic, qos if qos is not None else hi.DATA_QOS)
         return pub
+
+    def drop_publisher(self, topic: str) -> None:
+        """Destroy this node's publisher of ``topic`` (made by :meth:`publisher`), if any."""
+        pub = self._publishers.pop(topic, None)
+        if pub is not None:
+            self.node.destroy_publisher(pub)
 
     def wait_for_subscribers(self, topic: str, count: int = 1, timeout: float = 10.0) -> None:
         """Wait until the publisher of ``topic`` has ``count`` subscribers.
@@ -291,10 +324,14 @@ class Probe:
     def close(self) -> None:
         """Stop the executor thread, destroy the node, shut the context down."""
         self._stop.set()
-        self._thread.join(timeout=2.0)
+        for thread in self._threads:
+            thread.join(timeout=2.0)
         try:
             self.executor.shutdown(timeout_sec=1.0)
             self.node.destroy_node()
+            if self._command_executor is not None:
+                self._command_executor.shutdown(timeout_sec=1.0)
+                self._command_node.destroy_node()
         finally:
             self.context.try_shutdown()
 

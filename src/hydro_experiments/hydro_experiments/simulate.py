@@ -14,8 +14,9 @@ Every value that crosses a topic in the graph passes here through the same SI ro
 trip (:class:`hydro_msgs_py.units.Wire`), so a lockstep graph run and this loop compute
 the same numbers.
 
-:func:`simulate` returns 1 kHz records in SI (m, m/s, Pa gauge, rad/s, V); :func:`save`
-writes them as ``.npz``.
+:func:`simulate` returns 1 kHz records in SI (m, m/s, Pa gauge, rad/s, V, N), one array
+per channel of :data:`hydro_msgs_py.channels.CHANNELS` (the layout of a bag's records);
+:func:`save` writes them as ``.npz``.
 """
 
 from __future__ import annotations
@@ -30,27 +31,18 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
+from hydro_analysis.runconfig import RunConfig
 from hydro_controller.laws import make_law
 from hydro_estimator import make_estimator
-from hydro_experiments.runconfig import RunConfig
-from hydro_msgs_py.units import M_PER_MM, PA_PER_MPA, RAD_S_PER_REV_S, Wire
+from hydro_msgs_py.channels import channels_for, model_scale
+from hydro_msgs_py.units import Wire
 from hydro_plant.params import params_to_yaml
 from hydro_plant.plant import Plant
 from hydro_plant.sensors import SensorModel
 
-__all__ = ["simulate", "save", "load", "CHANNELS"]
+__all__ = ["simulate", "save", "load"]
 
 Array = NDArray[np.float64]
-# record channel -> factor from thesis units to SI
-CHANNELS = {
-    "x_ref": M_PER_MM, "x": M_PER_MM, "x_meas": M_PER_MM, "x_hat": M_PER_MM,
-    "v": M_PER_MM, "v_hat": M_PER_MM,
-    "p_a": PA_PER_MPA, "p_b": PA_PER_MPA, "p_s": PA_PER_MPA,
-    "p_a_meas": PA_PER_MPA, "p_b_meas": PA_PER_MPA, "p_s_meas": PA_PER_MPA,
-    "p_a_hat": PA_PER_MPA, "p_b_hat": PA_PER_MPA,
-    "n1": RAD_S_PER_REV_S, "n2": RAD_S_PER_REV_S, "n1_cmd": RAD_S_PER_REV_S,
-    "n2_cmd": RAD_S_PER_REV_S, "spool": 1.0, "u": 1.0, "reference": 1.0,
-}
 
 
 def simulate(config: RunConfig, *, progress: bool | None = None) -> dict[str, Any]:
@@ -64,25 +56,44 @@ def simulate(config: RunConfig, *, progress: bool | None = None) -> dict[str, An
     Returns
     -------
     dict
-        ``t`` and the ``CHANNELS`` of the drive (pump: ``n1, n2`` actual speeds,
-        ``n1_cmd, n2_cmd`` commands, ``u = n2_cmd``; valve: ``spool`` actual position,
-        ``u`` the spool command [V], ``p_s``), each shape (steps,); ``meta`` (dict).
+        ``t`` and every channel of the drive, truth included
+        (:func:`hydro_msgs_py.channels.channels_for`; the same layout as
+        :func:`hydro_analysis.records.records_from_bag`), each shape (steps,) in SI;
+        ``meta`` (dict). The measured channels are the sensor model's readings the
+        plant node publishes (``n1_meas``, ``n2_meas`` with the speed noise;
+        ``spool_meas``); ``x_ref`` is NaN in an open-loop run, ``u_ref`` in a closed one.
     """
     mode, n, dt = config.mode, config.steps, config.dt
     params = config.params
-    plant = Plant(params, mode, dt=dt, p_sum=config.law.p_sum)
+    plant = Plant(params, mode, dt=dt, p_sum=config.law.p_sum, changes=config.changes)
     sensors = SensorModel(params, seed=config.seed)
     estimator = make_estimator(params, mode, config.estimator)
     law = make_law(params, mode, config.law)
     t = np.arange(n) * dt
     reference = config.reference(t)
-    # thesis units; columns: 0-4 state x v p_a p_b p_s, 5-8 measured x p_a p_b p_s,
-    # 9-12 estimate x v p_a p_b, 13-14 drive states (n1 n2 | spool rate), 15-16 command
-    rec = np.empty((n, 17))
+    channels = channels_for(mode)
+    # one column per channel, in the models' thesis units (mm, MPa, rev/s, V, N)
+    col = {c.name: i for i, c in enumerate(channels)}
+    rec = np.full((n, len(channels)), np.nan)
     pump = mode == "pump"
+    closed = config.reference.unit == "mm"
+    rec[:, col["x_ref" if closed else "u_ref"]] = reference  # as the reference node publishes it
+    state_cols = [col[k] for k in ("x", "v", "p_a", "p_b")]
+    meas_cols = [col[k] for k in ("x_meas", "p_a_meas", "p_b_meas")]
+    if pump:
+        drive_state = [col["n1"], col["n2"]]  # model state 5, 6: pump speeds [rev/s]
+        drive_meas = [col["n1_meas"], col["n2_meas"]]  # sensor channels aux0, aux1
+        command_cols = [col["n1_cmd"], col["n2_cmd"]]
+    else:
+        drive_state = [col["spool"]]  # model state 5: spool position [V]
+        drive_meas = [col["spool_meas"]]  # sensor channel aux0
+        command_cols = [col["u"]]
+        i_ps, i_ps_meas = col["p_s"], col["p_s_meas"]
+    i_xh, i_vh, i_fh = col["x_hat"], col["v_hat"], col["f_load_hat"]
+    i_pah, i_pbh = col["p_a_hat"], col["p_b_hat"]
     u_prev: Any = np.zeros(2) if pump else 0.0
     show = sys.stderr.isatty() if progress is None else progress
-    wire_ref = Wire.length_mm if config.reference.unit == "mm" else float
+    wire_ref = Wire.length_mm if closed else float
     area_b = params.cylinder.area_b_mm2
     z_wire = np.zeros(3)
     for k in tqdm(range(n), disable=not show, unit="sample", unit_scale=True, mininterval=0.5,
@@ -96,40 +107,30 @@ def simulate(config: RunConfig, *, progress: bool | None = None) -> dict[str, An
         command = law.command(wire_ref(reference[k]), Wire.length_mm(est.x),
                               Wire.length_mm(est.v), Wire.load_pressure_mpa(est.p_load, area_b))
         row = rec[k]
-        row[0:5] = state[0:5]
-        row[5:9] = z[0:4]
-        row[9] = est.x
-        row[10] = est.v
-        row[11] = est.p_a
-        row[12] = est.p_b
-        row[13:15] = state[5:7]
+        row[state_cols] = state[0:4]
+        row[meas_cols] = z[0:3]
+        row[drive_meas] = z[4:4 + len(drive_meas)]
+        row[drive_state] = state[5:5 + len(drive_state)]
+        row[i_xh] = est.x
+        row[i_vh] = est.v
+        row[i_fh] = est.p_load * area_b  # the estimate's load force A_B p_L [N]
+        row[i_pah] = est.p_a
+        row[i_pbh] = est.p_b
         if pump:
             u_prev = np.array([Wire.speed_rev_s(command[0]), Wire.speed_rev_s(command[1])])
-            row[15:17] = command
+            row[command_cols] = command
             plant.step(u_prev)
         else:
+            row[i_ps] = state[4]
+            row[i_ps_meas] = z[3]
             u_prev = float(command)
-            row[15] = u_prev
-            row[16] = 0.0
+            row[command_cols] = u_prev
             plant.step((u_prev,))
-    out: dict[str, Any] = {"t": t}
-    cols = {"x": 0, "v": 1, "p_a": 2, "p_b": 3, "x_meas": 5, "p_a_meas": 6, "p_b_meas": 7,
-            "x_hat": 9, "v_hat": 10, "p_a_hat": 11, "p_b_hat": 12}
-    for name, col in cols.items():
-        out[name] = rec[:, col] * CHANNELS[name]
-    out["x_ref"] = reference * M_PER_MM if config.reference.unit == "mm" else np.full(n, np.nan)
-    out["reference"] = reference  # as the reference node publishes it: mm or V
     if pump:
-        out["n1"] = rec[:, 13] * RAD_S_PER_REV_S
-        out["n2"] = rec[:, 14] * RAD_S_PER_REV_S
-        out["n1_cmd"] = rec[:, 15] * RAD_S_PER_REV_S
-        out["n2_cmd"] = rec[:, 16] * RAD_S_PER_REV_S
-        out["u"] = out["n2_cmd"]
-    else:
-        out["p_s"] = rec[:, 4] * PA_PER_MPA
-        out["p_s_meas"] = rec[:, 8] * PA_PER_MPA
-        out["spool"] = rec[:, 13]
-        out["u"] = rec[:, 15]
+        rec[:, col["u"]] = rec[:, col["n2_cmd"]]  # the loop's command is pump 2's speed
+    out: dict[str, Any] = {"t": t}
+    for c in channels:
+        out[c.name] = rec[:, col[c.name]] * model_scale(c)
     out["meta"] = _meta(config, estimator, law)
     return out
 

@@ -22,7 +22,9 @@ subscription (``/hydro/rod/position``), rclpy's EventsExecutor::
   bridge's magnitude clip (+-50 rev/s = 10 V) and rate limit both act after each step
   while the rod stays inside the stroke (1.5 x 40 mm = 60 rev/s after a step; the
   loop's crossover, 23 rad/s, keeps its phase margin through the ~100 ms stalls of
-  a busy machine, where gain 3 went unstable into the soft limits). Every command of a sample differs a little.
+  a busy machine, where gain 3 went unstable into the soft limits). Every command of a
+  sample differs a little; the extra ones pause while the newest sample is older than
+  :data:`FLOOD_FRESH_S`.
   With ``--wait-signal`` only the per-sample answers go out until SIGUSR2 (a baseline).
   After SIGUSR1 every command is stamped ``--stale-ms`` (100 ms) earlier:
   wrong stamps. At exit (SIGINT/SIGTERM) it prints one JSON line: commands published,
@@ -51,6 +53,11 @@ FLOOD_MAX_REV_S = 64.0
 FLOOD_MAX_V = 9.9
 """The flood's spool commands stay inside the valid range (10 V) [V]."""
 PERIOD_NS = 1_000_000
+FLOOD_FRESH_S = 0.005
+"""The flood's extra commands answer a sample at most this old (monotonic time since it
+arrived) [s]: when the stand-in's own sample subscription stalls (a busy machine), it
+pauses instead of driving the rig for up to the bridge's command age on an old position
+(a CI run under load hit the stroke end that way)."""
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -83,17 +90,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from hydro_controller.laws import LawConfig, make_law
     from hydro_msgs_py import interface as hi
-    from hydro_msgs_py.node_support import use_fastdds_profile
     from hydro_plant.linear import pump_offset_speeds
     from hydro_plant.params import load_params
 
     rig = load_params(args.params or None)
-    use_fastdds_profile()  # the transports and heartbeats of the nodes it talks to
     rclpy.init()
     node = rclpy.create_node(f"standin_{args.law}")
     msgs = hi.Messages()
     pub = node.create_publisher(JointState, hi.command_topic(args.mode), hi.DATA_QOS)
-    newest: list[Any] = [None, 50.0]  # stamp [ns], measured position [mm]
+    newest: list[Any] = [None, 50.0, 0.0]  # stamp [ns], position [mm], arrival (monotonic) [s]
     gain = args.gain if args.gain is not None else (1.5 if args.law == "flood" else 1.0)
     stats: dict[str, Any] = {"published": 0, "valid": 0, "stale": 0}
 
@@ -135,7 +140,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.law == "flood":  # a controller's answer to every sample, and more
             x_mm = msgs.read_rod_position(msg)
             with publishing:
-                newest[:] = [ns, x_mm]
+                newest[:] = [ns, x_mm, time.monotonic()]
                 pub.publish(flood_command(ns, x_mm, 0))
             return
         newest[0] = ns
@@ -178,7 +183,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             target = 0.0  # extra commands due so far
             while rclpy.ok():
                 now = time.monotonic()
-                if newest[0] is None or not flooding.is_set():
+                if (newest[0] is None or not flooding.is_set()
+                        or now - newest[2] > FLOOD_FRESH_S):
+                    t_last = None if t_last is None else now  # no backlog after a pause
                     time.sleep(0.001)
                     continue
                 if t_last is None:
@@ -190,7 +197,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 while extra < int(target):
                     extra += 1
                     with publishing:
-                        ns, x_mm = newest
+                        ns, x_mm = newest[:2]
                         pub.publish(flood_command(ns, x_mm, extra))
                 time.sleep(0.0005)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -8,7 +8,8 @@ The nodes and their parameters come from the same code as ``hydro launch``
 (:func:`hydro_experiments.launch.graph_nodes`), so both start the same graph; the run
 ends (and the launch shuts down) when the plant or DAQ bridge exits after ``duration``.
 Arguments: mode, reference, duration, clock (lockstep|realtime), source (sim|daq-sim|daq),
-bandwidth, p_sum, supply_pressure, seed, params (rig parameter file), record (bag dir).
+bandwidth, p_sum, supply_pressure, seed, params (rig parameter file), record (bag dir),
+foxglove (port of the live view).
 """
 
 import tempfile
@@ -33,12 +34,14 @@ ARGUMENTS = {
     "seed": ("0", "noise seed"),
     "params": ("", "rig parameter file (YAML; hydro params show)"),
     "record": ("", "record the run to this bag directory (empty: no recording)"),
+    "foxglove": ("", "serve the live view (foxglove_node) on this port, e.g. 8765 "
+                 "(empty: no live view)"),
 }
 
 
 def _nodes(context, *args, **kwargs):
+    from hydro_analysis.runconfig import run_config
     from hydro_experiments.launch import graph_nodes, write_params
-    from hydro_experiments.runconfig import run_config
     from hydro_plant.params import save_params
 
     def arg(name):
@@ -52,8 +55,10 @@ def _nodes(context, *args, **kwargs):
     rig_file = work / "rig.yaml"
     save_params(config.params, rig_file)
     record = Path(arg("record")) if arg("record") else None
+    foxglove = int(arg("foxglove")) if arg("foxglove") else None
     specs = graph_nodes(config, clock=arg("clock"), source=arg("source"), record=record,
-                        rig_file=rig_file, stats_file=work / "plant_stats.json")
+                        rig_file=rig_file, stats_file=work / "plant_stats.json",
+                        foxglove=foxglove, foxglove_port_file=work / "foxglove_port")
     params_file = write_params(specs, work / "params.yaml")
     actions = []
     source = None

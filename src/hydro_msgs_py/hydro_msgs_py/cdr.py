@@ -27,10 +27,11 @@ from __future__ import annotations
 import struct
 from collections.abc import Sequence
 
+from hydro_msgs_py.units import NS_PER_S
+
 __all__ = ["stamp_ns", "decode_joint_state", "decode_fluid_pressure", "JointStateEncoder",
            "FluidPressureEncoder", "CdrError"]
 
-NS_PER_S = 1_000_000_000
 _ORIGIN = 4  # alignment counts from the end of the encapsulation header
 _LITTLE_ENDIAN = (b"\x00\x01", b"\x00\x03")  # CDR_LE, PL_CDR_LE: what rmw on x86/ARM writes
 

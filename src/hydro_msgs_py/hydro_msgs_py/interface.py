@@ -55,7 +55,40 @@ from rclpy.qos import (
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 
-from hydro_msgs_py import cdr
+from hydro_msgs_py import cdr, intra_process
+from hydro_msgs_py.topics import (  # noqa: F401  (the interface re-exports the names)
+    CLOCK,
+    CLOCK_PERIOD_NS,
+    DAQ_OUTPUTS,
+    DIAGNOSTICS,
+    DRIVE,
+    ESTIMATE,
+    ESTIMATE_PRESSURE_A,
+    ESTIMATE_PRESSURE_B,
+    FRAME_ID,
+    PRESSURE_A,
+    PRESSURE_B,
+    PRESSURE_SUPPLY,
+    PUMP_COMMAND,
+    PUMP_JOINTS,
+    PUMP_SPEED,
+    REFERENCE,
+    REFERENCE_LEAD_NS,
+    ROD,
+    ROD_POSITION,
+    SAMPLE_PERIOD_NS,
+    SIM_STATE,
+    SPOOL_COMMAND,
+    SPOOL_POSITION,
+    STATE_JOINTS_PUMP,
+    STATE_JOINTS_VALVE,
+    TOPIC_TYPES,
+    VALVE_JOINT,
+    command_topic,
+    duplicates_allowed,
+    measurement_topics,
+    topics_for_mode,
+)
 from hydro_msgs_py.units import (
     M_PER_MM,
     NS_PER_S,
@@ -76,45 +109,21 @@ __all__ = [
     "CLOCK_PERIOD_NS", "REFERENCE_LEAD_NS", "duplicates_allowed", "HISTORY_DEPTH", "DATA_QOS", "INPUT_QOS", "SUBSCRIBE_QOS", "LATEST_QOS", "CLOCK_QOS", "DIAGNOSTICS_QOS", "input_qos", "FRAME_ID", "SAMPLE_PERIOD_NS",
     "TOPIC_TYPES", "topics_for_mode", "measurement_topics", "command_topic",
     "stamp_ns", "message_stamp_ns", "joint_arrays", "dropping_malformed",
-    "subscribe_serialized", "to_stamp",
+    "subscribe_serialized", "subscribe", "publisher", "to_stamp",
     "Messages", "diagnostics", "OK", "WARN", "ERROR",
 ]
 
-CLOCK = "/clock"
-ROD_POSITION = "/hydro/rod/position"
-PRESSURE_A = "/hydro/chamber_a/pressure"
-PRESSURE_B = "/hydro/chamber_b/pressure"
-PRESSURE_SUPPLY = "/hydro/supply/pressure"
-PUMP_SPEED = "/hydro/pump/speed"
-SPOOL_POSITION = "/hydro/valve/spool"
-PUMP_COMMAND = "/hydro/pump/speed_command"
-SPOOL_COMMAND = "/hydro/valve/spool_command"
-REFERENCE = "/hydro/reference"
-ESTIMATE = "/hydro/estimate"
-ESTIMATE_PRESSURE_A = "/hydro/estimate/chamber_a/pressure"
-ESTIMATE_PRESSURE_B = "/hydro/estimate/chamber_b/pressure"
-SIM_STATE = "/hydro/sim/state"
-DAQ_OUTPUTS = "/hydro/daq/outputs"
-DIAGNOSTICS = "/diagnostics"
 
-ROD = "rod"
-DRIVE = "drive"
-PUMP_JOINTS = ("pump_1", "pump_2")
-VALVE_JOINT = "servo_valve"
-STATE_JOINTS_PUMP = ("rod", "chamber_a", "chamber_b", "pump_1", "pump_2")
-STATE_JOINTS_VALVE = ("rod", "chamber_a", "chamber_b", "supply", "servo_valve")
-FRAME_ID = "cylinder"
-SAMPLE_PERIOD_NS = 1_000_000  # 1 kHz, the thesis' RTWT rate
-CLOCK_PERIOD_NS = 10_000_000  # lockstep /clock every 10 ms of sim time
-REFERENCE_LEAD_NS = 200_000_000  # lockstep: references published this far ahead
+def _keep_last(depth: int, *, reliable: bool = True,
+               transient_local: bool = False) -> QoSProfile:
+    """A keep-last QoS profile of ``depth`` samples, reliable or best effort, transient
+    local or volatile."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if transient_local
+                    else DurabilityPolicy.VOLATILE))
 
-
-def duplicates_allowed(topic: str, resends: int) -> int:
-    """Lockstep: how many repeated stamps a recording of ``topic`` may hold after the
-    plant resent ``resends`` samples. A resent sample is passed on once more by every
-    node; the reference node sends its whole lead window again on a resent /clock tick."""
-    window = REFERENCE_LEAD_NS // SAMPLE_PERIOD_NS + 1 if topic == REFERENCE else 1
-    return resends * window
 
 # Control data: reliable (lockstep must not lose a sample), a history deep enough for a
 # recorder to fall behind by 5 s without losing data, and kept for late joiners
@@ -122,79 +131,27 @@ def duplicates_allowed(topic: str, resends: int) -> int:
 # after the run started (discovery on a busy 2-core machine took 1.4 s; 1000 samples
 # were not enough) still receives the first samples.
 HISTORY_DEPTH = 5000  # samples: 5 s at 1 kHz
-DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=HISTORY_DEPTH,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+DATA_QOS = _keep_last(HISTORY_DEPTH, transient_local=True)
 # A control node's lockstep inputs: every sample, including those published before its
 # subscription was matched (discovery takes up to seconds on a busy machine).
-INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+INPUT_QOS = _keep_last(1000, transient_local=True)
 # A listener of any /hydro topic (tools, probes, tests): every sample from now on; matches
 # every publisher, transient-local or volatile.
-SUBSCRIBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                           reliability=ReliabilityPolicy.RELIABLE,
-                           durability=DurabilityPolicy.VOLATILE)
+SUBSCRIBE_QOS = _keep_last(1000)
 # Realtime control inputs: the newest sample wins; a node that falls behind skips
 # samples instead of working through a growing queue (latency must stay bounded), and a
 # lost sample is skipped, not repaired: a reliable reader delivers in order, so one lost
 # message held every later one back until its repair (heartbeats, 50 ms and more on a
 # busy machine; the bridge saw 300 ms without a command under a 10 kHz flood).
-LATEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                        reliability=ReliabilityPolicy.BEST_EFFORT,
-                        durability=DurabilityPolicy.VOLATILE)
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
-DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
-
-TOPIC_TYPES = {
-    CLOCK: "rosgraph_msgs/msg/Clock",
-    ROD_POSITION: "sensor_msgs/msg/JointState",
-    PRESSURE_A: "sensor_msgs/msg/FluidPressure",
-    PRESSURE_B: "sensor_msgs/msg/FluidPressure",
-    PRESSURE_SUPPLY: "sensor_msgs/msg/FluidPressure",
-    PUMP_SPEED: "sensor_msgs/msg/JointState",
-    SPOOL_POSITION: "sensor_msgs/msg/JointState",
-    PUMP_COMMAND: "sensor_msgs/msg/JointState",
-    SPOOL_COMMAND: "sensor_msgs/msg/JointState",
-    REFERENCE: "sensor_msgs/msg/JointState",
-    ESTIMATE: "sensor_msgs/msg/JointState",
-    ESTIMATE_PRESSURE_A: "sensor_msgs/msg/FluidPressure",
-    ESTIMATE_PRESSURE_B: "sensor_msgs/msg/FluidPressure",
-    SIM_STATE: "sensor_msgs/msg/JointState",
-    DAQ_OUTPUTS: "sensor_msgs/msg/JointState",
-    DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
-}
+LATEST_QOS = _keep_last(1, reliable=False)
+CLOCK_QOS = _keep_last(100)
+DIAGNOSTICS_QOS = _keep_last(100)
 
 
 def input_qos(clock: str) -> QoSProfile:
     """QoS of a control node's input subscriptions: every sample in lockstep, the
     newest one in realtime."""
     return INPUT_QOS if clock == "lockstep" else LATEST_QOS
-
-
-def measurement_topics(mode: str) -> tuple[str, ...]:
-    """Topics the plant (or the DAQ bridge) publishes for one drive, except /clock."""
-    if mode == "pump":
-        return ROD_POSITION, PRESSURE_A, PRESSURE_B, PUMP_SPEED
-    return ROD_POSITION, PRESSURE_A, PRESSURE_B, PRESSURE_SUPPLY, SPOOL_POSITION
-
-
-def command_topic(mode: str) -> str:
-    """The actuator command topic of a drive."""
-    return PUMP_COMMAND if mode == "pump" else SPOOL_COMMAND
-
-
-def topics_for_mode(mode: str, *, truth: bool = True) -> tuple[str, ...]:
-    """Every /hydro topic a run of one drive has (what the recorder records)."""
-    topics = [*measurement_topics(mode), command_topic(mode), REFERENCE, ESTIMATE,
-              ESTIMATE_PRESSURE_A, ESTIMATE_PRESSURE_B, DIAGNOSTICS]
-    if truth:
-        topics.append(SIM_STATE)
-    return tuple(topics)
 
 
 def stamp_ns(stamp: Time) -> int:
@@ -223,13 +180,34 @@ def joint_arrays(msg: Any) -> tuple[Sequence[str], Sequence[float], Sequence[flo
     return msg.name, msg.position, msg.velocity, msg.effort
 
 
+def publisher(node: Any, msg_type: Any, topic: str, qos: QoSProfile) -> Any:
+    """A control-path publisher of ``node``: an rclpy publisher, or, while a composed
+    graph builds its nodes for the fast path, a
+    :class:`~hydro_msgs_py.intra_process.LocalPublisher` over one (direct calls to the
+    process' subscribers, DDS off the critical path)."""
+    dds = node.create_publisher(msg_type, topic, qos)
+    bus = intra_process.current()
+    return dds if bus is None else bus.publisher(topic, dds)
+
+
+def subscribe(node: Any, msg_type: Any, topic: str, callback: Callable[[Any], None],
+              qos: QoSProfile, *, raw: bool = False) -> Any:
+    """A control-path input of ``node``: an rclpy subscription, or (fast path) an input
+    fed by direct calls when the topic is published in the process
+    (:class:`~hydro_msgs_py.intra_process.LocalSubscription`)."""
+    def create() -> Any:
+        return node.create_subscription(msg_type, topic, callback, qos, raw=raw)
+
+    bus = intra_process.current()
+    return create() if bus is None else bus.subscribe(topic, callback, create)
+
+
 def subscribe_serialized(node: Any, msg_type: Any, topic: str, callback: Callable[[bytes], None],
                          qos: QoSProfile, counts: dict[str, int]) -> Any:
-    """A control-path subscription that takes the serialized message (``raw=True``: no
-    message object is built) and drops bytes that are not a message of the type
-    (:func:`dropping_malformed`)."""
-    return node.create_subscription(msg_type, topic, dropping_malformed(callback, counts), qos,
-                                    raw=True)
+    """A control-path subscription (:func:`subscribe`) that takes the serialized message
+    (``raw=True``: no message object is built) and drops bytes that are not a message of
+    the type (:func:`dropping_malformed`)."""
+    return subscribe(node, msg_type, topic, dropping_malformed(callback, counts), qos, raw=True)
 
 
 def dropping_malformed(callback: Callable[[bytes], None], counts: dict[str, int]

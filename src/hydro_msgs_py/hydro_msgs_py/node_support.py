@@ -26,7 +26,6 @@ import time
 import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import rclpy
@@ -42,32 +41,20 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from hydro_msgs_py import intra_process
 from hydro_msgs_py.errors import HydroError, ParameterError
+from hydro_msgs_py.topics import CLOCK
 
 __all__ = ["ParamSpec", "COMMON", "declare", "run_node", "make_executor", "spec",
            "check_params_file", "ros_params_file_problem", "request_stop", "run_nodes",
            "drive_executor", "create_housekeeping_timer", "run_housekeeping",
-           "use_fastdds_profile", "FASTDDS_PROFILE", "write_stats_file"]
+           "write_stats_file", "StringListSpec", "resolve_parameters"]
 
 IGNORED = ("use_sim_time", "start_type_description_service")
-FASTDDS_PROFILE = Path(__file__).with_name("config") / "fastdds_profile.xml"
-
-
-def use_fastdds_profile() -> None:
-    """Point ``FASTDDS_DEFAULT_PROFILES_FILE`` at the project's profile
-    (``config/fastdds_profile.xml``: shared memory sized for 1 kHz bursts, UDP on loopback
-    only, 50 ms heartbeats) unless the user set it already. Call before :func:`rclpy.init`.
-
-    NOTE: Jazzy's Fast DDS 2.14 reads ``FASTRTPS_DEFAULT_PROFILES_FILE`` only, so on
-    Jazzy the profile is NOT loaded and the processes run on Fast DDS' defaults. Loading
-    it was tried (2026-12-15): acks at exit went from up to 3 s to under 50 ms, but the
-    lockstep DAQ watchdog's safe outputs then reached the observer 1 s late in 2 of 3
-    full test runs (not understood), so it stays off until that is explained."""
-    if "FASTDDS_DEFAULT_PROFILES_FILE" not in os.environ and FASTDDS_PROFILE.is_file():
-        os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = str(FASTDDS_PROFILE)
 PARAMS_FILE = "params_file"  #: the rig parameter file of COMMON
 ROS_PARAMS_FILE_FORM = ("a YAML file of the form `<node name or /**>: {ros__parameters: "
                         "{<name>: <value>, ...}}`, as the params.yaml of `hydro launch --workdir DIR`")
+
 
 
 @dataclass(frozen=True)
@@ -181,6 +168,28 @@ class ParamSpec:
         return d
 
 
+@dataclass(frozen=True)
+class StringListSpec(ParamSpec):
+    """A parameter that is a list of strings (``-p topics:="[/a, /b]"``).
+
+    :class:`~hydro_msgs_py.node_support.ParamSpec` types a list default as a list of
+    numbers; this one keeps strings. An empty list given on the command line arrives as
+    an unset value and is read as ``[]``.
+    """
+
+    def allowed(self) -> str:
+        return "a list of strings, e.g. [/hydro/rod/position, /diagnostics]"
+
+    def check(self, value: Any) -> Any:
+        if value is None:
+            return []
+        if (isinstance(value, (str, bytes)) or not isinstance(value, Sequence)
+                or not all(isinstance(v, str) for v in value)):
+            raise ParameterError(f"parameter '{self.name}' = {value!r} is not allowed "
+                                 f"(allowed: {self.allowed()})")
+        return list(value)
+
+
 def spec(name: str, default: Any, description: str, **kw: Any) -> ParamSpec:
     """Shorthand for :class:`ParamSpec`."""
     return ParamSpec(name, default, description, **kw)
@@ -198,6 +207,27 @@ COMMON = (
 )
 
 
+def resolve_parameters(specs: Sequence[ParamSpec], overrides: dict[str, Any], *,
+                       node_name: str) -> dict[str, Any]:
+    """The values of ``specs`` given ``overrides`` (``{name: value}`` from ``-p`` or a
+    params file): each checked by its spec, the default where none is given.
+
+    Raises
+    ------
+    ParameterError
+        For a value out of range or of the wrong type, or a name the node does not
+        have, naming the parameter and what it takes.
+    """
+    by_name = {s.name: s for s in specs}
+    unknown = sorted(n for n in overrides if n not in by_name and n not in IGNORED
+                     and not n.startswith("qos_overrides."))
+    if unknown:
+        raise ParameterError(f"unknown parameter(s) {', '.join(repr(u) for u in unknown)} for "
+                             f"node {node_name} (allowed: {', '.join(sorted(by_name))})")
+    return {s.name: s.check(overrides[s.name]) if s.name in overrides else s.default
+            for s in specs}
+
+
 def declare(node: Node, specs: Sequence[ParamSpec], *,
             on_change: Callable[[dict[str, Any]], str | None] | None = None) -> dict[str, Any]:
     """Declare ``specs`` on ``node`` and return their validated values.
@@ -212,20 +242,11 @@ def declare(node: Node, specs: Sequence[ParamSpec], *,
         parameters are set at run time; it returns ``None`` to accept or a reason to
         reject.
     """
-    values: dict[str, Any] = {}
     by_name = {s.name: s for s in specs}
     overrides = getattr(node, "_parameter_overrides", {}) or {}
-    unknown = sorted(n for n in overrides if n not in by_name and n not in IGNORED
-                     and not n.startswith("qos_overrides."))
-    if unknown:
-        raise ParameterError(f"unknown parameter(s) {', '.join(repr(u) for u in unknown)} for "
-                             f"node {node.get_name()} (allowed: {', '.join(sorted(by_name))})")
+    values = resolve_parameters(specs, {n: p.value for n, p in overrides.items()},
+                                node_name=node.get_name())
     for s in specs:
-        if s.name in overrides:
-            given = overrides[s.name].value
-            values[s.name] = s.check(given)
-        else:
-            values[s.name] = s.default
         node.declare_parameter(s.name, values[s.name], s.descriptor())
     if values.get(PARAMS_FILE):
         check_params_file(values[PARAMS_FILE])
@@ -354,7 +375,12 @@ def make_executor(kind: str) -> Any:
 
 
 _STOP = threading.Event()
-FLUSH_TIMEOUT_S = 2.0  # how long a stopping node waits for its last messages to be acked
+# How long a stopping node waits for its last messages to be acknowledged [s]. Fast DDS'
+# default writer heartbeat period is 3 s, and a sample lost on the way (shared memory
+# under load) is repaired only after a heartbeat: the wait outlasts two periods, or a
+# recorder loses the run's last samples (seen at 2 s on a loaded machine). It costs
+# nothing when every reader is up to date.
+FLUSH_TIMEOUT_S = 7.0
 # SIGUSR1 prints every thread's Python stack to stderr (the node's log), also while the
 # main thread is blocked in C code, where a Python signal handler cannot run: a launch
 # sends it to a node that did not stop after SIGINT, before SIGKILL.
@@ -387,10 +413,13 @@ def _on_signal(signum: int, _frame: Any) -> None:
 
 
 def write_stats_file(path: str, stats: dict[str, Any]) -> None:
-    """A node's end-of-run statistics as JSON (its ``stats_file`` parameter; "" = none)."""
+    """A node's statistics as JSON (its ``stats_file`` parameter; "" = none), replaced
+    whole (written beside it, then renamed), so a reader never sees half a file."""
     if path:
-        with open(path, "w", encoding="utf-8") as f:
+        part = f"{path}.part"
+        with open(part, "w", encoding="utf-8") as f:
             json.dump(stats, f, indent=1)
+        os.replace(part, path)
 
 
 def _flush(node: Any, timeout_s: float) -> None:
@@ -429,23 +458,43 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, *,
 DRAIN_S = 0.1  # a composed graph: how long it handles what was queued when it stopped
 
 
-def _drain(executor: Any) -> None:
+def _drain(spin_once: Callable[[float], None]) -> None:
     """Composed graph: handle the samples already on their way (the plant ends the run
     right after it sent the last sample; in separate processes the other nodes still
     filter and answer it before they are stopped)."""
     end = time.monotonic() + DRAIN_S
     while time.monotonic() < end:
-        executor.spin_once(timeout_sec=0.01)
+        spin_once(0.01)
+
+
+def _sim_clock_by_direct_calls(bus: intra_process.LocalBus, node: Any) -> None:
+    """Fast path: a node on sim time whose process publishes ``/clock`` takes it by a
+    direct call too, not through its time source's DDS subscription (at thousands of
+    lockstep samples per second, ``/clock`` to every node's time source was most of the
+    executor's events, and the executor, spun between samples, fell behind them:
+    diagnostics stopped). Uses rclpy's ``TimeSource`` (``clock_callback`` and the
+    subscription it keeps); a node without them keeps its subscription."""
+    source = getattr(node, "_time_source", None)
+    sub = getattr(source, "_clock_sub", None)
+    if sub is None or CLOCK not in bus.publishers:
+        return
+    node.destroy_subscription(sub)
+    source._clock_sub = None
+    bus.subscribe(CLOCK, source.clock_callback, lambda: None)
 
 
 def run_nodes(factories: Sequence[Callable[[], Any]], args: Sequence[str] | None = None, *,
-              name: str) -> int:
+              name: str, fast_path: bool = False) -> int:
     """:func:`run_node` for several nodes in one process on one executor (a composed
     graph): built in order, spun together, stopped together when any of them calls
     :func:`request_stop` (or on a signal), closed and flushed in reverse order. The
     executor is the first node's. Exit status: the first non-zero ``exit_code`` of the
-    nodes, 2 when a node refuses its parameters."""
-    use_fastdds_profile()
+    nodes, 2 when a node refuses its parameters.
+
+    ``fast_path``: the nodes hand each other their messages by direct calls
+    (:mod:`hydro_msgs_py.intra_process`: wired once every node is built); what they
+    publish goes to DDS whenever the loop waits (``spin_once``, before the executor
+    runs), off the sample's critical path."""
     try:
         rclpy.init(args=list(args) if args is not None else None,
                    signal_handler_options=SignalHandlerOptions.NO)
@@ -460,9 +509,14 @@ def run_nodes(factories: Sequence[Callable[[], Any]], args: Sequence[str] | None
     faulthandler.register(STACK_DUMP_SIGNAL, all_threads=True)
     nodes: list[Any] = []
     interrupted = False
+    bus = intra_process.activate() if fast_path else None
     try:
         for factory in factories:
             nodes.append(factory())
+        if bus is not None:
+            for node in nodes:
+                _sim_clock_by_direct_calls(bus, node)
+            bus.wire()
         executor = make_executor(getattr(nodes[0], "executor_kind", "events"))
         for node in nodes:
             executor.add_node(node)
@@ -476,7 +530,12 @@ def run_nodes(factories: Sequence[Callable[[], Any]], args: Sequence[str] | None
         # the stop request is the loop's only per-event check (rclpy.ok() takes locks;
         # a context shut down under the loop shows as an exception of spin_once)
         stopped = _STOP.is_set
-        spin_once = lambda timeout_s: executor.spin_once(timeout_sec=timeout_s)  # noqa: E731
+
+        def spin_once(timeout_s: float) -> None:
+            if bus is not None:
+                bus.flush()  # the fast path's publications, once the sample is through
+            executor.spin_once(timeout_sec=timeout_s)
+
         while not stopped():
             try:
                 if _DRIVERS:
@@ -488,13 +547,13 @@ def run_nodes(factories: Sequence[Callable[[], Any]], args: Sequence[str] | None
                         while run_housekeeping():
                             pass
                 else:
-                    executor.spin_once(timeout_sec=0.1)
+                    spin_once(0.1)
             except RuntimeError:
                 if rclpy.ok():
                     raise
                 break  # the context went down under a callback
         if len(nodes) > 1 and rclpy.ok():
-            _drain(executor)
+            _drain(spin_once)
     except HydroError as err:
         print(f"{name}: error: {err}", file=sys.stderr, flush=True)
         return 2
@@ -505,6 +564,10 @@ def run_nodes(factories: Sequence[Callable[[], Any]], args: Sequence[str] | None
             close = getattr(node, "close", None)
             if close is not None:
                 close()
+        if bus is not None:
+            if not interrupted and rclpy.ok():
+                bus.flush()
+            intra_process.deactivate()
         for node in reversed(nodes):
             if not interrupted and rclpy.ok():
                 _flush(node, FLUSH_TIMEOUT_S)

@@ -5,14 +5,23 @@ command the controller sends back for each sample. :class:`MeasurementPublisher`
 the measurement publishers; :class:`SampleLoop` is the timing protocol of both clocks
 (see ``plant_node``'s documentation) as a plain object the node owns:
 
-* ``lockstep``: :meth:`SampleLoop.try_start` (from a 10 ms timer) sends sample 0 once
+* ``lockstep``: :meth:`SampleLoop.start` (from a 10 ms timer) sends sample 0 once
   the graph is connected and resends the current sample when no command comes;
   :meth:`SampleLoop.on_command` applies the command stamped with the current sample,
-  advances and sends the next one.
+  advances and sends the next one — or, on the fast path of a composed graph
+  (``defer_next``), marks it due, and the node's loop sends it (:meth:`SampleLoop.send_due`):
+  the command comes back by a direct call from within the sending of the sample, and
+  the next sample must not go out from inside that call (the estimator would take
+  sample k+1 before the command of sample k, and the stack would grow with every sample).
 * ``realtime``: :meth:`SampleLoop.run_realtime` ticks at 1 kHz on the wall clock,
   applies the newest command that arrived for the previous sample (or holds the last
-  one, a missed deadline), and sends the new sample; latency from the sample's stamp to
-  the command's arrival and missed deadlines are counted. It runs in its own thread
+  one), and sends the new sample; latency from the sample's stamp to the command's
+  arrival and missed deadlines are counted: a deadline is missed when the command of a
+  sample has not arrived by the time the next sample is due (its stamp + 1 ms), also
+  when the loop, itself late, still finds it there. The loop thread's CPU time is
+  counted too (``loop_cpu_fraction``: per sample, as a fraction of the period; both
+  clocks: ``loop_cpu_us_per_sample``). It runs
+  in its own thread
   and sleeps between samples, or (a composed graph) in the executor's thread, spinning
   the executor while it waits (``wait_until``).
 
@@ -39,6 +48,19 @@ __all__ = ["MeasurementPublisher", "SampleLoop", "set_timer_slack_ns"]
 
 PERIOD_NS = hi.SAMPLE_PERIOD_NS
 RECENT_LATENCIES = 1000  # commands (1 s at 1 kHz) the periodic diagnostics' latency covers
+# realtime on the executor: housekeeping (diagnostics) runs once the sample's command is
+# in and at least this much time is left before the next sample
+HOUSEKEEPING_SLACK_NS = 500_000
+# lockstep on the fast path: how long the loop waits for a command from another process
+LOCKSTEP_WAIT_S = 0.01
+LOCKSTEP_SPIN_NS = 5_000_000  # ... and how often it lets the executor run meanwhile
+
+READY_SLICE_S = 0.0002  # [s] card-paced on the executor: the longest spin between polls
+SpinOnce = Callable[[float], None]
+
+
+def _nothing() -> None:
+    """No publications to flush (no fast path)."""
 
 
 def set_timer_slack_ns(ns: int) -> None:
@@ -77,41 +99,52 @@ class MeasurementPublisher:
         self.msgs = msgs
         self.clock_period_ns = clock_period_ns
         self._last_clock_ns: int | None = None
-        self.pub_clock = node.create_publisher(Clock, hi.CLOCK, hi.CLOCK_QOS) if clock else None
-        self.pub_x = node.create_publisher(JointState, hi.ROD_POSITION, hi.DATA_QOS)
-        self.pub_pa = node.create_publisher(FluidPressure, hi.PRESSURE_A, hi.DATA_QOS)
-        self.pub_pb = node.create_publisher(FluidPressure, hi.PRESSURE_B, hi.DATA_QOS)
+        self.pub_clock = hi.publisher(node, Clock, hi.CLOCK, hi.CLOCK_QOS) if clock else None
+        self.pub_x = hi.publisher(node, JointState, hi.ROD_POSITION, hi.DATA_QOS)
+        self.pub_pa = hi.publisher(node, FluidPressure, hi.PRESSURE_A, hi.DATA_QOS)
+        self.pub_pb = hi.publisher(node, FluidPressure, hi.PRESSURE_B, hi.DATA_QOS)
         if mode == "pump":
-            self.pub_drive = node.create_publisher(JointState, hi.PUMP_SPEED, hi.DATA_QOS)
+            self.pub_drive = hi.publisher(node, JointState, hi.PUMP_SPEED, hi.DATA_QOS)
             self.pub_ps = None
         else:
-            self.pub_ps = node.create_publisher(FluidPressure, hi.PRESSURE_SUPPLY, hi.DATA_QOS)
-            self.pub_drive = node.create_publisher(JointState, hi.SPOOL_POSITION, hi.DATA_QOS)
-        self.pub_truth = node.create_publisher(JointState, hi.SIM_STATE, hi.DATA_QOS) \
+            self.pub_ps = hi.publisher(node, FluidPressure, hi.PRESSURE_SUPPLY,
+                                       hi.DATA_QOS)
+            self.pub_drive = hi.publisher(node, JointState, hi.SPOOL_POSITION, hi.DATA_QOS)
+        self.pub_truth = hi.publisher(node, JointState, hi.SIM_STATE, hi.DATA_QOS) \
             if truth else None
+
+    def publishers(self) -> list[Any]:
+        """Every publisher (``None`` where the drive or the options have none)."""
+        return [self.pub_clock, self.pub_x, self.pub_pa, self.pub_pb, self.pub_ps,
+                self.pub_drive, self.pub_truth]
 
     def subscribers(self) -> int:
         """Subscribers of the rod position (the estimator, a recorder, ...)."""
         return self.pub_x.get_subscription_count()
 
     def publish(self, ns: int, z: Any, truth: Any = None) -> None:
+        """Publish sample ``ns``. Every message is built before the first goes out: on
+        the fast path publishing the estimator's inputs runs the whole chain, which
+        applies the sample's command to the plant (``truth`` changes in place)."""
         m = self.msgs
         # the estimator's inputs first: they start the loop's critical path
-        self.pub_x.publish(m.rod_position(ns, z[0]))
-        self.pub_pa.publish(m.pressure(ns, z[1], key="chamber_a"))
-        self.pub_pb.publish(m.pressure(ns, z[2], key="chamber_b"))
+        out = [(self.pub_x, m.rod_position(ns, z[0])),
+               (self.pub_pa, m.pressure(ns, z[1], key="chamber_a")),
+               (self.pub_pb, m.pressure(ns, z[2], key="chamber_b"))]
         if self.pub_clock is not None:
             last = self._last_clock_ns
             if last is None or ns <= last or ns - last >= self.clock_period_ns:
-                self.pub_clock.publish(m.clock(ns))
+                out.append((self.pub_clock, m.clock(ns)))
                 self._last_clock_ns = ns
         if self.mode == "pump":
-            self.pub_drive.publish(m.pump_speeds(ns, z[4], z[5]))
+            out.append((self.pub_drive, m.pump_speeds(ns, z[4], z[5])))
         else:
-            self.pub_ps.publish(m.pressure(ns, z[3], key="supply"))  # type: ignore[union-attr]
-            self.pub_drive.publish(m.spool(ns, z[4]))
+            out.append((self.pub_ps, m.pressure(ns, z[3], key="supply")))
+            out.append((self.pub_drive, m.spool(ns, z[4])))
         if self.pub_truth is not None and truth is not None:
-            self.pub_truth.publish(m.sim_state(ns, self.mode, truth))
+            out.append((self.pub_truth, m.sim_state(ns, self.mode, truth)))
+        for pub, msg in out:
+            pub.publish(msg)
 
 
 class SampleLoop:
@@ -131,8 +164,11 @@ class SampleLoop:
 
     def __init__(self, *, lockstep: bool, send: Callable[[int, int], None],
                  apply: Callable[[np.ndarray], None], finish: Callable[[], None],
-                 duration_ns: int = 0, resend_ns: int = 500_000_000) -> None:
+                 duration_ns: int = 0, resend_ns: int = 500_000_000,
+                 defer_next: bool = False) -> None:
         self.lockstep = lockstep
+        self.defer_next = defer_next
+        self.due = False  # lockstep, defer_next: the current sample waits to be sent
         self.send_sample = send
         self.apply = apply
         self.finish = finish
@@ -150,7 +186,10 @@ class SampleLoop:
         self.running_since: float | None = None
         self.ended: float | None = None
         self._arrived_for = -1
+        self._arrival_latency_ns = 0  # of the newest command that arrived
         self._misses_in_row = 0
+        self.loop_cpu_ns = 0  # the loop thread's CPU time (realtime: so far)
+        self._cpu0: int | None = None  # lockstep: the thread's CPU time at the start
         self._lock = threading.Lock()
         self.stop_event = threading.Event()
 
@@ -161,10 +200,12 @@ class SampleLoop:
         self.last_sent = time.monotonic_ns()
 
     def start(self) -> None:
-        """Begin the run (lockstep: sample 0 goes out now)."""
+        """Begin the run (lockstep: sample 0 goes out now, and the CPU time of the
+        thread that runs the loop is counted from here to :meth:`end`)."""
         self.state = "running"
         self.running_since = time.monotonic()
         if self.lockstep:
+            self._cpu0 = time.thread_time_ns()
             self.send(0)
 
     def end(self) -> None:
@@ -172,6 +213,8 @@ class SampleLoop:
         if self.state != "done":
             self.state = "done"
             self.ended = time.monotonic()
+            if self.lockstep and self._cpu0 is not None:
+                self.loop_cpu_ns = time.thread_time_ns() - self._cpu0
             self.stop_event.set()
 
     def on_command(self, ns: int, command: np.ndarray | None) -> None:
@@ -205,10 +248,46 @@ class SampleLoop:
         self.command[:] = command
         self.apply(self.command)
         self.k += 1
-        self.send(self.k)
-        if self.duration_ns and self.k * PERIOD_NS >= self.duration_ns:
+        last = bool(self.duration_ns and self.k * PERIOD_NS >= self.duration_ns)
+        if self.defer_next and not last:
+            self.due = True
+            return
+        if last:  # before the last sample goes out: its command is after the run
             self.end()
+        self.send(self.k)
+        if last:
             self.finish()
+
+    def send_due(self) -> bool:
+        """Lockstep, ``defer_next``: send the current sample if it is due; whether it was."""
+        if not self.due or self.state != "running":
+            return False
+        self.due = False
+        self.send(self.k)
+        return True
+
+    def drive_lockstep(self, spin_once: SpinOnce, stopped: Callable[[], bool], *,
+                       flush: Callable[[], Any], housekeeping: Callable[[], Any]) -> None:
+        """Lockstep on the fast path (``defer_next``), in the executor's thread (a driver of
+        :func:`hydro_msgs_py.node_support.drive_executor`): send each sample once its
+        predecessor's command was applied; after each sample its publications go to DDS
+        (``flush``). The executor runs one ready event (a sim-time timer, diagnostics, a
+        parameter or lifecycle service) every ``LOCKSTEP_SPIN_NS`` while the samples come
+        back by direct calls (a ``spin_once`` of the events executor costs 0.1 ms even
+        when idle, more than a sample's numerical work), and waits when no sample is due
+        (a command over DDS from a controller in another process); a sample is resent
+        after silence from here (:meth:`resend_if_quiet`)."""
+        spun = time.monotonic_ns()
+        while not stopped() and self.state == "running":
+            self.send_due()
+            now = time.monotonic_ns()
+            if not self.due or now - spun >= LOCKSTEP_SPIN_NS:
+                spin_once(0.0 if self.due else LOCKSTEP_WAIT_S)
+                housekeeping()  # diagnostics (queued while the loop runs)
+                self.resend_if_quiet()
+                spun = now
+            else:
+                flush()  # what spin_once does first
 
     # ------------------------------------------------------------------ realtime
     def _realtime_command(self, ns: int, command: np.ndarray) -> None:
@@ -220,6 +299,7 @@ class SampleLoop:
                 return
             self.command[:] = command
             self._arrived_for = int(k)
+            self._arrival_latency_ns = now - ns
         self.latencies[self.n_latency % self.latencies.size] = now - ns
         self.n_latency += 1
 
@@ -238,7 +318,8 @@ class SampleLoop:
         last one and count a missed deadline), send sample k; True when the run ended."""
         if k > 0:
             with self._lock:
-                on_time = self._arrived_for >= k - 1
+                on_time = (self._arrived_for >= k - 1
+                           and self._arrival_latency_ns <= PERIOD_NS)
                 command = self.command.copy()
             if not on_time and self._arrived_for >= 0:  # from the first command on
                 self.counts["missed_deadlines"] += 1
@@ -249,12 +330,13 @@ class SampleLoop:
                 self._misses_in_row = 0
             self.apply(command)
         self.k = k
+        last = bool(self.duration_ns and k * PERIOD_NS >= self.duration_ns)
+        if last:  # before the last sample goes out: its command (which may come back
+            self.end()  # by a direct call, within send) is after the run
         self.send(k)
-        if self.duration_ns and k * PERIOD_NS >= self.duration_ns:
-            self.end()
+        if last:
             self.finish()
-            return True
-        return False
+        return last
 
     def run_realtime(self, *, delay_s: float = 0.2, paced: bool = False,
                      wait_until: Callable[[int], None] | None = None) -> None:
@@ -274,14 +356,75 @@ class SampleLoop:
         self.begin_realtime(delay_s)
         wait = wait_until or _sleep_until
         k = 0
+        cpu0 = 0
         while not self.stop_event.is_set():
             if not paced:
                 wait(self.t0 + k * PERIOD_NS)
                 if self.stop_event.is_set():
                     return
-            if self.realtime_sample(k):
+            if k == 0:  # from sample 0 on (not the wait for it)
+                cpu0 = time.thread_time_ns()
+            ended = self.realtime_sample(k)
+            self.loop_cpu_ns = time.thread_time_ns() - cpu0
+            if ended:
                 return
             k += 1
+
+    def spinning_wait(self, spin_once: SpinOnce, stopped: Callable[[], bool], *,
+                      housekeeping: Callable[[], bool], flush: Callable[[], Any] = _nothing,
+                      poll: bool = False, ready: Callable[[], bool] | None = None
+                      ) -> Callable[[int], None]:
+        """A ``wait_until`` for :meth:`run_realtime` in the executor's thread: the graph's
+        callbacks run (``spin_once``) while the loop waits for the next sample, and once
+        the sample's command is in and ``HOUSEKEEPING_SLACK_NS`` are left, the queued
+        ``housekeeping`` (diagnostics). ``poll``: never block in the executor (a vCPU that
+        idles between samples ran the next sample's chain about 1.5x slower, woken cold;
+        p50 530-655 against 350-400 us in 10 s runs). ``ready``: the sample is there when
+        it says so (a card's hardware-timed sample, *available then read*), not at its
+        time on the wall clock: the executor is spun in slices of at most
+        ``READY_SLICE_S`` until then, expecting it a period after the previous one.
+
+        A loop that is behind (the next sample due at once) does not wait, but still
+        spins the executor once and runs one housekeeping callback every
+        ``LOCKSTEP_SPIN_NS`` (services, diagnostics and the publications to DDS must not
+        starve), and otherwise ``flush`` es the sample's publications to DDS."""
+        expected = [0]
+        spun = [time.monotonic_ns()]
+
+        def behind() -> None:
+            now = time.monotonic_ns()
+            if now - spun[0] >= LOCKSTEP_SPIN_NS:
+                spin_once(0.0)
+                housekeeping()
+                spun[0] = now
+            else:
+                flush()
+
+        def wait_until(ns: int) -> None:
+            if ready is not None:
+                ns = expected[0] or time.time_ns()
+            waited = False
+            while not stopped():
+                now = time.time_ns()
+                if ready is not None and ready():
+                    expected[0] = now + PERIOD_NS
+                    if not waited:
+                        behind()
+                    return
+                left = ns - now
+                if ready is None and left <= 0:
+                    if not waited:
+                        behind()
+                    return
+                if left > HOUSEKEEPING_SLACK_NS and self.answered() and housekeeping():
+                    continue  # the sample's command is in: time for diagnostics
+                timeout = 0.0 if poll else max(0.0, left * 1e-9)
+                spin_once(timeout if ready is None else min(timeout, READY_SLICE_S))
+                spun[0] = time.monotonic_ns()
+                waited = True
+            self.stop_event.set()
+
+        return wait_until
 
     # ------------------------------------------------------------------ report
     def stats(self, recent: int = 0) -> dict[str, Any]:
@@ -311,4 +454,7 @@ class SampleLoop:
             out.update(latency_p50_us=float(p50), latency_p99_us=float(p99),
                        latency_max_us=float(np.max(lat)) * 1e-3, latency_count=n,
                        missed_ratio=self.counts["missed_deadlines"] / max(self.k, 1))
+        if self.loop_cpu_ns:
+            out["loop_cpu_fraction"] = self.loop_cpu_ns / (max(self.k, 1) * PERIOD_NS)
+            out["loop_cpu_us_per_sample"] = self.loop_cpu_ns * 1e-3 / max(self.k, 1)
         return out

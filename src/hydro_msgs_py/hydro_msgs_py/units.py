@@ -4,21 +4,52 @@ Models work in mm, MPa (gauge), rev/s, V; topics and records carry m, Pa, rad/s,
 (REP 103). ``sensor_msgs/FluidPressure`` is absolute pressure by definition: add
 ``AMBIENT_PA`` to a gauge pressure when publishing, remove it when reading. This module
 has no ROS dependency, so records and analysis can use it anywhere.
+
+Every package takes its conversion factors from here; each is written once. A factor
+is used the way it is written: ``*`` for a ``X_PER_Y`` that turns Y into X, ``/`` for
+its inverse (:func:`m_to_mm` divides by ``M_PER_MM``). ``x / 60.0`` and ``x * (1 / 60)``
+differ in the last bit for some ``x``, so a conversion keeps the operation it had:
+the lockstep node graph must compute bit for bit what ``hydro simulate`` computes.
+``MM_PER_M`` and ``MPA_PER_PA`` are the multipliers the analysis and figures use
+(``x * MM_PER_M``, not always equal to :func:`m_to_mm` ``(x)``).
 """
 
 from __future__ import annotations
 
 import math
 
-__all__ = ["M_PER_MM", "PA_PER_MPA", "RAD_S_PER_REV_S", "AMBIENT_PA", "NS_PER_S",
+__all__ = ["M_PER_MM", "MM_PER_M", "M2_PER_MM2", "M3_PER_MM3", "PA_PER_MPA", "MPA_PER_PA",
+           "W_PER_MPA_MM3_S", "TWO_PI", "RAD_S_PER_REV_S", "RPM_PER_REV_S", "AMBIENT_PA",
+           "NS_PER_S", "SAMPLE_PERIOD_NS",
            "mm_to_m", "m_to_mm", "mpa_to_pa", "pa_to_mpa", "rev_s_to_rad_s", "rad_s_to_rev_s",
-           "gauge_mpa_to_absolute_pa", "absolute_pa_to_gauge_mpa", "Wire"]
+           "rpm_to_rev_s", "gauge_mpa_to_absolute_pa", "absolute_pa_to_gauge_mpa", "Wire"]
 
 M_PER_MM = 1e-3
+"""[m/mm]."""
+MM_PER_M = 1.0 / M_PER_MM
+"""[mm/m], exactly 1000.0 (also mm/s^2 per m/s^2)."""
+M2_PER_MM2 = 1e-6
+"""[m^2/mm^2]."""
+M3_PER_MM3 = 1e-9
+"""[m^3/mm^3]."""
 PA_PER_MPA = 1e6
-RAD_S_PER_REV_S = 2.0 * math.pi
+"""[Pa/MPa]."""
+MPA_PER_PA = 1.0 / PA_PER_MPA
+"""[MPa/Pa], exactly 1e-6."""
+W_PER_MPA_MM3_S = 1e-3
+"""Hydraulic power: MPa * mm^3/s = N mm/s = 1e-3 W."""
+TWO_PI = 2.0 * math.pi
+"""[rad/rev]; also [rad/s] per [Hz]."""
+RAD_S_PER_REV_S = TWO_PI
+"""[rad/s] per [rev/s]."""
+RPM_PER_REV_S = 60.0
+"""[rpm] per [rev/s] (data sheets give pump speeds in rpm, the models use rev/s)."""
 AMBIENT_PA = 101325.0
+"""Ambient pressure [Pa] between gauge (models) and absolute (FluidPressure)."""
 NS_PER_S = 1_000_000_000
+"""[ns/s] of integer-nanosecond stamps."""
+SAMPLE_PERIOD_NS = 1_000_000
+"""The sample period of the graph and of bags [ns]: 1 kHz, the thesis' RTWT rate."""
 
 
 def mm_to_m(x):  # type: ignore[no-untyped-def]
@@ -49,6 +80,11 @@ def rev_s_to_rad_s(n):  # type: ignore[no-untyped-def]
 def rad_s_to_rev_s(w):  # type: ignore[no-untyped-def]
     """[rad/s] -> [rev/s]."""
     return w / RAD_S_PER_REV_S
+
+
+def rpm_to_rev_s(n):  # type: ignore[no-untyped-def]
+    """[rpm] -> [rev/s] (also rpm/V -> rev/s/V)."""
+    return n / RPM_PER_REV_S
 
 
 def gauge_mpa_to_absolute_pa(p):  # type: ignore[no-untyped-def]

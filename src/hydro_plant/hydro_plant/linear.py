@@ -26,13 +26,16 @@ Errata followed here (the equations, not the misprints):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import signal
 
 from hydro_plant.errors import ParameterError
 from hydro_plant.params import RigParams
+
+if TYPE_CHECKING:  # scipy.signal (1-2 s to import) loads with the first transfer function
+    from scipy import signal
 
 __all__ = [
     "PumpAnalysis",
@@ -138,6 +141,7 @@ def second_order_characteristics(mech: _Mech, leakage: float) -> tuple[float, fl
 def _second_order_velocity_tf(mech: _Mech, flow_gain: float,
                               leakage: float) -> signal.TransferFunction:
     """V(s)/input of the reduced model, Eqs. (3.56) and (3.111)."""
+    from scipy import signal
     g2a = mech.gamma ** 2 + mech.alpha
     avb_e = mech.alpha * mech.volume_b / mech.bulk
     num = [g2a * flow_gain * mech.area_b]
@@ -151,6 +155,7 @@ def closed_loop_position_tf(A: Array, B: Array, K: Array) -> signal.TransferFunc
 
     The reference enters through the position gain: ``u = -K x + K_pos x_ref``.
     """
+    from scipy import signal
     K = np.atleast_2d(np.asarray(K, dtype=float))
     Acl = A - B @ K
     Bcl = B * K[0, 0]
@@ -307,6 +312,7 @@ def pump_state_space_3rd(params: RigParams, *, phi: float | None = None) -> tupl
 
 def pump_velocity_tf_3rd(params: RigParams) -> signal.TransferFunction:
     """V(s)/N2(s) of the full model, Eq. (3.48) [(mm/s)/(rev/s)]."""
+    from scipy import signal
     mech = _mech(params, "pump")
     ci, cea, ceb = _pump_leakages(params)
     g, a, E, vb, ab, m, b = (mech.gamma, mech.alpha, mech.bulk, mech.volume_b, mech.area_b,
@@ -332,6 +338,7 @@ def pump_velocity_tf_2nd(params: RigParams, *, phi: float | None = None) -> sign
 
 def pump_pressure_ratio_tf(params: RigParams) -> signal.TransferFunction:
     """P_A(s)/P_B(s) of the dynamic pressure changes, Eq. (3.60): -K (T1 s + 1)/(T2 s + 1)."""
+    from scipy import signal
     an = pump_analysis(params)
     return signal.TransferFunction([-an.k_ol * an.t1, -an.k_ol], [an.t2, 1.0])
 
@@ -452,6 +459,7 @@ def valve_state_space_3rd(params: RigParams, supply_pressure: float, spool_posit
 def valve_velocity_tf_3rd(params: RigParams, supply_pressure: float, spool_position: float,
                           direction: str) -> signal.TransferFunction:
     """V(s)/U(s) of the linearised full model, Eq. (3.104) [(mm/s)/V]."""
+    from scipy import signal
     mech = _mech(params, "valve")
     ku, kp = valve_coefficients(params, supply_pressure, spool_position).gains(direction)
     g, a, E, vb, ab, m, b = (mech.gamma, mech.alpha, mech.bulk, mech.volume_b, mech.area_b,

@@ -7,8 +7,11 @@ flow sources:
 * **pump circuit** (section 3.2): pumps 1 and 2 as speed sources with linear leakage,
   Eqs. (3.15)-(3.17); check valves from the tank into both lines (cavitation guard,
   Figure 3-2), ideal: a line never falls below minus their cracking pressure, the
-  check valve supplying whatever flow that takes; optionally a first-order servomotor
-  speed lag (as 6.3 recommends).
+  check valve supplying whatever flow that takes; optionally (6.3, all off by default)
+  the servomotor as a first-order speed lag or a second-order speed loop (natural
+  frequency and damping; its two speed rates are extra state columns 7, 8), a speed
+  dead band (commands within +- the band do not turn the motor) and leakage that grows
+  with the pump speed (each pump's coefficients times ``1 + gain |n| / n_max``).
 * **valve circuit** (section 3.3): the four orifices of a zero-lapped valve, Eq. (3.66),
   each ``q = K_v u sqrt(dp)`` with the sign of the pressure drop (flow may reverse) and
   a laminar region below ``laminar_transition_MPa`` that keeps the square root's slope
@@ -24,6 +27,7 @@ State rows have ``N_STATES`` entries, in the thesis' units (mm, mm/s, MPa, rev/s
 
     0 x [mm]   1 x_dot [mm/s]   2 p_A [MPa]   3 p_B [MPa]   4 p_s [MPa] (valve supply)
     5, 6  pump circuit: actual speeds n1, n2 [rev/s]; valve circuit: spool [V], spool rate [V/s]
+    7, 8  only with the second-order servomotor speed loop on: the speeds' rates [rev/s^2]
 
 Inputs are ``U = [n1_cmd, n2_cmd]`` [rev/s] (pump) or ``[u_cmd [V], n_supply [rev/s]]``
 (valve), shared by all rows of a batch. :func:`rig_rhs` takes ``X`` of shape
@@ -33,12 +37,13 @@ Inputs are ``U = [n1_cmd, n2_cmd]`` [rev/s] (pump) or ``[u_cmd [V], n_supply [re
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import NamedTuple, TypeVar
 
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from hydro_msgs_py.units import MM_PER_M, TWO_PI
 from hydro_plant.errors import ParameterError
 from hydro_plant.params import RigParams
 
@@ -52,8 +57,11 @@ __all__ = [
     "rig_rhs",
     "rig_step",
     "make_workspace",
+    "state_columns",
     "orifice_flows",
     "pump_flows",
+    "pump_leakage_flows",
+    "leakage_speed_factor",
     "supply_flows",
     "stable_substeps",
 ]
@@ -62,10 +70,10 @@ PUMP = 0
 VALVE = 1
 N_STATES = 7
 P_MIN = -0.1  # vapour pressure, gauge [MPa]
-G_MM = 1000.0  # m/s^2 -> mm/s^2
 STICK_TIME_CONSTANT = 0.002  # [s] velocity decay inside the Karnopp stick band
 
 Array = NDArray[np.float64]
+P = TypeVar("P", float, Array)  # a pressure [MPa] or a record of them
 
 
 class ModelCoefficients(NamedTuple):
@@ -94,6 +102,8 @@ class ModelCoefficients(NamedTuple):
     c_ea: float
     c_eb: float
     motor_tau: float  #: servomotor lag [s], 0 = ideal
+    dead_band: float  #: servomotor speed dead band [rev/s], 0 = none
+    leak_speed: float  #: leakage speed gain [-], 0 = leakage independent of speed
     max_speed: float  #: [rev/s]
     check_crack: float  #: check valve cracking pressure [MPa]
     kv: float  #: K_v [mm^3/(s V sqrt(MPa))]
@@ -107,6 +117,8 @@ class ModelCoefficients(NamedTuple):
     supply_pressure: float  #: set pressure [MPa]; the held value when not dynamic
     supply_volume: float  #: [mm^3]
     supply_dynamic: int  #: 1 = supply pressure is a state; 0 = held at supply_pressure
+    motor_omega: float = 0.0  #: second-order servomotor speed loop [rad/s], 0 = off
+    motor_zeta: float = 0.7  #: its damping ratio
 
 
 def model_coefficients(params: RigParams, mode: str, *, supply_dynamic: bool = True,
@@ -134,7 +146,7 @@ def model_coefficients(params: RigParams, mode: str, *, supply_dynamic: bool = T
     cyl, load, pc, vc = params.cylinder, params.load, params.pump_circuit, params.valve_circuit
     circuit = pc if mode == "pump" else vc
     # The relief valve holds its set pressure while the whole supply delivery passes it.
-    supply_speed = vc.supply_pump_speed_rpm / 60.0
+    supply_speed = vc.supply_pump_speed_rev_s
     delivery = 2.0 * (pc.displacement_mm3_per_rev * supply_speed
                       - (pc.internal_leakage_mm3_per_s_MPa + pc.external_leakage_a_mm3_per_s_MPa)
                       * vc.relief_pressure_MPa)
@@ -150,7 +162,7 @@ def model_coefficients(params: RigParams, mode: str, *, supply_dynamic: bool = T
         area_a=cyl.area_a_mm2, area_b=cyl.area_b_mm2, x0=cyl.initial_position_mm,
         stroke=cyl.stroke_mm, volume_a0=circuit.volume_a_mm3, volume_b0=circuit.volume_b_mm3,
         bulk=params.oil.bulk_modulus_MPa, mass=load.mass_t,
-        viscous=load.viscous_friction_N_s_per_mm, gravity=load.gravity_m_per_s2 * G_MM,
+        viscous=load.viscous_friction_N_s_per_mm, gravity=load.gravity_m_per_s2 * MM_PER_M,
         coulomb=load.coulomb_friction_N,
         static=max(load.static_friction_N, load.coulomb_friction_N),
         stribeck_v=load.stribeck_velocity_mm_per_s, stick_v=load.stick_velocity_mm_per_s,
@@ -159,11 +171,14 @@ def model_coefficients(params: RigParams, mode: str, *, supply_dynamic: bool = T
         displacement=pc.displacement_mm3_per_rev, c_i=pc.internal_leakage_mm3_per_s_MPa,
         c_ea=pc.external_leakage_a_mm3_per_s_MPa, c_eb=pc.external_leakage_b_mm3_per_s_MPa,
         motor_tau=0.0 if ideal_actuators else pc.motor_time_constant_s,
-        max_speed=pc.max_speed_rpm / 60.0,
+        motor_omega=0.0 if ideal_actuators else TWO_PI * pc.motor_natural_frequency_hz,
+        motor_zeta=pc.motor_damping_ratio,
+        dead_band=pc.motor_dead_band_rev_s, leak_speed=pc.leakage_speed_gain,
+        max_speed=pc.max_speed_rev_s,
         check_crack=pc.check_valve_cracking_MPa,
         kv=vc.flow_gain_mm3_per_s_V_sqrtMPa, laminar_dp=vc.laminar_transition_MPa,
         max_spool=vc.max_command_V,
-        spool_omega=0.0 if ideal_actuators else 2.0 * math.pi * vc.spool_bandwidth_Hz,
+        spool_omega=0.0 if ideal_actuators else TWO_PI * vc.spool_bandwidth_Hz,
         spool_zeta=vc.spool_damping, relief_crack=relief_crack,
         relief_k=vc.relief_conductance_mm3_per_s_MPa, supply_speed=supply_speed,
         supply_pressure=vc.relief_pressure_MPa,
@@ -197,12 +212,53 @@ def orifice_flows(spool: float, pa: float, pb: float, ps: float,
 
 
 @njit(cache=True)
+def pump_leakage_flows(pa: P, pb: P, c: ModelCoefficients) -> tuple[P, P, P, P]:
+    """Leakage flows of the two pumps [mm^3/s], the loss terms of Eqs. (3.15)-(3.17).
+
+    Parameters
+    ----------
+    pa, pb : float or (N,) ndarray
+        Chamber pressures [MPa, gauge] (arrays give arrays: the energy analysis passes
+        whole records).
+    c : ModelCoefficients
+        ``c_i``, ``c_ea``, ``c_eb`` [mm^3/(s MPa)].
+
+    Returns
+    -------
+    q_i2, q_i1, q_ea, q_eb : float or (N,) ndarray
+        Internal leakage of pump 2 from A to B, ``C_i (p_A - p_B)``; of pump 1 from A to
+        the tank, ``C_i p_A``; external leakage from the A port of each pump,
+        ``C_ea p_A``; from the B port of pump 2, ``C_eb p_B``.
+    """
+    return c.c_i * (pa - pb), c.c_i * pa, c.c_ea * pa, c.c_eb * pb
+
+
+@njit(cache=True)
+def leakage_speed_factor(n: P, c: ModelCoefficients) -> P:
+    """The factor of a pump's leakage coefficients at speed ``n`` [rev/s] (6.3, off by
+    default): ``1 + leak_speed |n| / n_max`` (float or (N,) array, as ``n``)."""
+    return 1.0 + c.leak_speed * np.abs(n) / c.max_speed
+
+
+@njit(cache=True)
 def pump_flows(pa: float, pb: float, n1: float, n2: float,
                c: ModelCoefficients) -> tuple[float, float]:
-    """Flow into chamber A and out of chamber B [mm^3/s], Eqs. (3.15)-(3.17)."""
-    q_p2a = c.displacement * n2 - c.c_i * (pa - pb) - c.c_ea * pa  # (3.15)
-    q_p2b = c.displacement * n2 - c.c_i * (pa - pb) + c.c_eb * pb  # (3.16)
-    q_p1a = c.displacement * n1 - c.c_i * pa - c.c_ea * pa  # (3.17)
+    """Flow into chamber A and out of chamber B [mm^3/s], Eqs. (3.15)-(3.17).
+
+    These are the flows of the continuity equations (3.41) (pump 2 draws from B) and
+    (3.43) (both pumps deliver into A).
+    """
+    q_i2, q_i1, q_ea, q_eb = pump_leakage_flows(pa, pb, c)
+    if c.leak_speed > 0.0:  # 6.3: leakage that depends on speed (off by default)
+        f1 = leakage_speed_factor(n1, c)
+        f2 = leakage_speed_factor(n2, c)
+        q_p2a = c.displacement * n2 - f2 * (q_i2 + q_ea)
+        q_p2b = c.displacement * n2 - f2 * (q_i2 - q_eb)
+        q_p1a = c.displacement * n1 - f1 * (q_i1 + q_ea)
+        return q_p1a + q_p2a, q_p2b
+    q_p2a = c.displacement * n2 - q_i2 - q_ea  # (3.15)
+    q_p2b = c.displacement * n2 - q_i2 + q_eb  # (3.16)
+    q_p1a = c.displacement * n1 - q_i1 - q_ea  # (3.17)
     return q_p1a + q_p2a, q_p2b
 
 
@@ -237,6 +293,12 @@ def _acceleration(x: float, v: float, force_hydraulic: float, c: ModelCoefficien
     return (net - math.copysign(stribeck, v)) / c.mass
 
 
+@njit(cache=True)
+def _dead_band(command: float, band: float) -> float:
+    """The speed a servomotor with a dead band runs at: 0 for ``|command| < band``."""
+    return 0.0 if abs(command) < band else command
+
+
 # --------------------------------------------------------------------------- rhs, step
 @njit(cache=True)
 def rig_rhs(X: Array, U: Array, c: ModelCoefficients, out: Array) -> None:
@@ -250,16 +312,32 @@ def rig_rhs(X: Array, U: Array, c: ModelCoefficients, out: Array) -> None:
         volume_b = c.volume_b0 - c.area_b * (x - c.x0)
         d5 = 0.0
         d6 = 0.0
+        d7 = 0.0
+        d8 = 0.0
         dps = 0.0
         if c.circuit == PUMP:
-            if c.motor_tau > 0.0:
+            u1 = U[0]
+            u2 = U[1]
+            if c.dead_band > 0.0:  # 6.3: the servomotor does not turn within its dead band
+                u1 = _dead_band(u1, c.dead_band)
+                u2 = _dead_band(u2, c.dead_band)
+            if c.motor_omega > 0.0:
+                # 6.3: a second-order speed loop, n'' = w^2 (n_cmd - n) - 2 zeta w n';
+                # the speeds' rates are columns 7 and 8, which rows have only then
                 n1 = X[i, 5]
                 n2 = X[i, 6]
-                d5 = (U[0] - n1) / c.motor_tau
-                d6 = (U[1] - n2) / c.motor_tau
+                d5 = X[i, 7]
+                d6 = X[i, 8]
+                d7 = c.motor_omega * (c.motor_omega * (u1 - n1) - 2.0 * c.motor_zeta * d5)
+                d8 = c.motor_omega * (c.motor_omega * (u2 - n2) - 2.0 * c.motor_zeta * d6)
+            elif c.motor_tau > 0.0:
+                n1 = X[i, 5]
+                n2 = X[i, 6]
+                d5 = (u1 - n1) / c.motor_tau
+                d6 = (u2 - n2) / c.motor_tau
             else:
-                n1 = U[0]
-                n2 = U[1]
+                n1 = u1
+                n2 = u2
             q_in_a, q_out_b = pump_flows(pa, pb, n1, n2, c)
         else:
             command = min(max(U[0], -c.max_spool), c.max_spool)
@@ -284,6 +362,9 @@ def rig_rhs(X: Array, U: Array, c: ModelCoefficients, out: Array) -> None:
         out[i, 4] = dps
         out[i, 5] = d5
         out[i, 6] = d6
+        if c.motor_omega > 0.0:
+            out[i, 7] = d7
+            out[i, 8] = d8
 
 
 @njit(cache=True)
@@ -298,9 +379,9 @@ def _hold_algebraic(X: Array, U: Array, c: ModelCoefficients) -> None:
         X[i, 2] = max(X[i, 2], floor)
         X[i, 3] = max(X[i, 3], floor)
         if c.circuit == PUMP:
-            if c.motor_tau == 0.0:
-                X[i, 5] = U[0]
-                X[i, 6] = U[1]
+            if c.motor_tau == 0.0 and c.motor_omega == 0.0:
+                X[i, 5] = _dead_band(U[0], c.dead_band) if c.dead_band > 0.0 else U[0]
+                X[i, 6] = _dead_band(U[1], c.dead_band) if c.dead_band > 0.0 else U[1]
         else:
             if c.supply_dynamic == 1:
                 X[i, 4] = max(X[i, 4], P_MIN)
@@ -340,9 +421,16 @@ def rig_step(X: Array, U: Array, c: ModelCoefficients, dt: float, substeps: int,
         _hold_algebraic(X, U, c)
 
 
-def make_workspace(rows: int) -> Array:
-    """Scratch space for :func:`rig_step` on a batch of ``rows`` states."""
-    return np.zeros((5, rows, N_STATES))
+def make_workspace(rows: int, columns: int = N_STATES) -> Array:
+    """Scratch space for :func:`rig_step` on a batch of ``rows`` states of ``columns``
+    entries (:func:`state_columns`)."""
+    return np.zeros((5, rows, columns))
+
+
+def state_columns(c: ModelCoefficients) -> int:
+    """Entries of a state row for ``c``: ``N_STATES``, and two more (the pump speeds'
+    rates) with the second-order servomotor speed loop on."""
+    return N_STATES + 2 if c.motor_omega > 0.0 else N_STATES
 
 
 def stable_substeps(c: ModelCoefficients, dt: float, *, minimum: int = 4) -> int:
@@ -363,6 +451,8 @@ def stable_substeps(c: ModelCoefficients, dt: float, *, minimum: int = 4) -> int
         rates.append(c.bulk * (2 * c.c_i + 2 * c.c_ea) / v_min)
         if c.motor_tau > 0:
             rates.append(1.0 / c.motor_tau)
+        if c.motor_omega > 0:
+            rates.append(c.motor_omega * (c.motor_zeta + math.sqrt(abs(c.motor_zeta ** 2 - 1))))
     else:
         rates.append(c.bulk * c.kv * c.max_spool / (math.sqrt(c.laminar_dp) * v_min))
         if c.supply_dynamic:

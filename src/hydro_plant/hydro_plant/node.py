@@ -20,6 +20,15 @@ Two clocks (parameter ``clock``), the protocol of
   in its own thread (``realtime_loop: thread``), or in the executor's thread
   (``executor``, ``poll``: for a composed graph, where the estimator and controller
   callbacks run on the same executor between samples).
+
+On the fast path of a composed graph (:mod:`hydro_msgs_py.intra_process`) the plant's
+loop is the graph's: sending a sample calls the estimator, the estimator the
+controller, the controller the plant's command input, in order, and the loop publishes
+the sample's topics to DDS once it waits. In lockstep the loop runs in the executor's
+thread too (:meth:`PlantNode._drive_lockstep`): the next sample goes out from the loop,
+not from within the command's delivery; in realtime the loop always runs in the
+executor's thread (``realtime_loop: thread`` acts as ``executor``), since the nodes'
+callbacks it calls must not run in two threads.
 """
 
 from __future__ import annotations
@@ -34,8 +43,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hydro_msgs_py import interface as hi
+from hydro_msgs_py import intra_process
 from hydro_msgs_py.node_support import (
     COMMON,
+    StringListSpec,
     create_housekeeping_timer,
     declare,
     drive_executor,
@@ -46,6 +57,7 @@ from hydro_msgs_py.node_support import (
     write_stats_file,
 )
 from hydro_msgs_py.sample_source import RECENT_LATENCIES, MeasurementPublisher, SampleLoop
+from hydro_plant.changes import parse_changes
 from hydro_plant.params import load_params
 from hydro_plant.plant import Plant
 from hydro_plant.sensors import SensorModel
@@ -69,15 +81,18 @@ SPECS = COMMON + (
          unit="s", minimum=0.01, maximum=60.0),
     spec("start_timeout", 60.0, "give up when the graph is not connected within", unit="s",
          minimum=0.1),
-    spec("stats_file", "", "write loop statistics (JSON) here when the run ends"),
+    spec("stats_file", "", "write loop statistics (JSON) here with every "
+         "diagnostics and when the run ends"),
     spec("diagnostics_period", 0.5, "diagnostics publication period", unit="s",
          minimum=0.05, maximum=60.0),
+    StringListSpec("changes", [], "rig parameter changes during the run, each "
+                   "T:SECTION.KEY=VALUE (from sample time T [s] on; hydro_plant.changes), "
+                   "e.g. 30:pump_circuit.internal_leakage_mm3_per_s_MPa=2194"),
 )
 
 
-# realtime on the executor: housekeeping (diagnostics) runs once the sample's command is
-# in and at least this much time is left before the next sample
-HOUSEKEEPING_SLACK_NS = 500_000
+def _nothing() -> None:
+    """A flush with nothing to flush (no bus)."""
 
 
 def parse_command(msgs: hi.Messages, mode: str, msg: JointState | bytes) -> np.ndarray | None:
@@ -99,15 +114,18 @@ class PlantNode(Node):
         self.lockstep = p["clock"] == "lockstep"
         self.executor_kind = p["executor"]
         rig = load_params(p["params_file"] or None)
+        self.fast_path = intra_process.current() is not None
         if self.mode == "valve":
             rig = rig.with_values({"valve_circuit": {"relief_pressure_MPa": p["supply_pressure"]}})
-        self.plant = Plant(rig, self.mode, p_sum=p["p_sum"])
+        changes = parse_changes(p["changes"], rig)
+        self.plant = Plant(rig, self.mode, p_sum=p["p_sum"], changes=changes)
         self.sensors = SensorModel(rig, seed=p["seed"])
         self.msgs = hi.Messages(area_a_mm2=rig.cylinder.area_a_mm2,
                                 area_b_mm2=rig.cylinder.area_b_mm2,
                                 pressure_variance_mpa2=rig.sensors.pressure_a_noise_variance_MPa2)
         self._z = np.zeros(6)
         self._measured_k = -1
+        self.past_deadline = 0  # fast path, realtime: samples the chain skipped
         self.expected_subscribers = p["expected_subscribers"]
         self.start_timeout = p["start_timeout"]
         self.stats_file = p["stats_file"]
@@ -118,7 +136,8 @@ class PlantNode(Node):
                                               hi.DIAGNOSTICS_QOS)
         self.loop = SampleLoop(lockstep=self.lockstep, send=self.send, apply=self.plant.step,
                                finish=self.finish, duration_ns=int(round(p["duration"] * 1e9)),
-                               resend_ns=int(p["resend_timeout"] * 1e9))
+                               resend_ns=int(p["resend_timeout"] * 1e9),
+                               defer_next=self.fast_path)
         self.sub_cmd = hi.subscribe_serialized(
             self, JointState, hi.command_topic(self.mode),
             lambda m: self.loop.on_command(hi.message_stamp_ns(m),
@@ -130,18 +149,31 @@ class PlantNode(Node):
         create_housekeeping_timer(self, p["diagnostics_period"], self.publish_diagnostics)
         self._start_timer = self.create_timer(0.01, self.tick)
         self.get_logger().info(f"{self.mode} plant, {p['clock']} clock, "
-                               f"{self.plant.substeps} RK4 sub-steps per sample")
+                               f"{self.plant.substeps} RK4 sub-steps per sample"
+                               + "".join(f", {c.name} = {c.value:g} from {c.time:g} s"
+                                         for c in changes))
 
     def send(self, k: int, ns: int) -> None:
         """Publish the transducer readings (and the truth) of sample k.
 
         A resend of the same sample publishes the same readings: the noise generator
-        advances once per sample, so a run does not depend on how often it resent.
+        advances once per sample, so a run does not depend on how often it resent. On
+        the fast path in realtime a sample that goes out after its deadline (its stamp
+        + 1 ms: the loop fell behind) goes to DDS only (``samples_past_deadline``), so
+        the loop catches up instead of working every late sample through the chain.
         """
         state = self.plant.state
         if k != self._measured_k:
             self._z[:] = self.sensors.measure(state)
             self._measured_k = k
+        bus = intra_process.current() if self.fast_path and not self.lockstep else None
+        if bus is not None and time.time_ns() - ns > hi.SAMPLE_PERIOD_NS:
+            # realtime, the loop fell behind: this sample's deadline passed before it went
+            # out; the chain skips it (its command could only be late) and catches up
+            self.past_deadline += 1
+            with bus.remote_only():
+                self.out.publish(ns, self._z, state)
+            return
         self.out.publish(ns, self._z, state)
 
     def tick(self) -> None:
@@ -151,10 +183,12 @@ class PlantNode(Node):
             if (self.sub_cmd.get_publisher_count() >= 1
                     and self.out.subscribers() >= self.expected_subscribers):
                 if self.lockstep:
+                    if loop.defer_next:
+                        drive_executor(self._drive_lockstep)  # begins at the next spin
                     loop.start()
                     return
                 loop.state = "starting"
-                if self.realtime_loop in ("executor", "poll"):
+                if self.realtime_loop in ("executor", "poll") or self.fast_path:
                     drive_executor(self._drive_realtime)  # begins at the next spin
                 else:
                     self._thread = threading.Thread(target=loop.run_realtime,
@@ -169,28 +203,28 @@ class PlantNode(Node):
         elif self.lockstep:
             loop.resend_if_quiet()
 
+    def _drive_lockstep(self, spin_once: Any, stopped: Any) -> None:
+        """Lockstep on the fast path: :meth:`SampleLoop.drive_lockstep` (the 10 ms timer is
+        cancelled: the loop resends itself, one executor event fewer per spin)."""
+        bus = intra_process.current()
+        self._start_timer.cancel()
+        self.loop.drive_lockstep(spin_once, stopped, flush=bus.flush if bus else _nothing,
+                                 housekeeping=run_housekeeping)
+
     def _drive_realtime(self, spin_once: Any, stopped: Any) -> None:
         """``realtime_loop: executor`` or ``poll``: the 1 kHz loop in the executor's
-        thread; the graph's callbacks run while it waits for the next sample. ``poll``
-        never blocks: a vCPU that idles between samples ran the next sample's chain
-        about 1.5x slower (woken cold; p50 530-655 against 350-400 us in 10 s runs)."""
-        loop = self.loop
-        poll = self.realtime_loop == "poll"
-
-        def wait_until(ns: int) -> None:
-            while not stopped():
-                left = ns - time.time_ns()
-                if left <= 0:
-                    return
-                if left > HOUSEKEEPING_SLACK_NS and loop.answered() and run_housekeeping():
-                    continue  # the sample's command is in: time for diagnostics
-                spin_once(0.0 if poll else left * 1e-9)
-            loop.stop_event.set()
-
-        loop.run_realtime(wait_until=wait_until)
+        thread; the graph's callbacks run while it waits for the next sample
+        (:meth:`SampleLoop.spinning_wait`)."""
+        loop, bus = self.loop, intra_process.current()
+        loop.run_realtime(wait_until=loop.spinning_wait(
+            spin_once, stopped, housekeeping=run_housekeeping,
+            flush=bus.flush if bus is not None else _nothing, poll=self.realtime_loop == "poll"))
 
     def stats(self, recent: int = 0) -> dict[str, Any]:
-        return {"mode": self.mode, **self.loop.stats(recent)}
+        out = {"mode": self.mode, **self.loop.stats(recent)}
+        if self.fast_path and not self.lockstep:
+            out["samples_past_deadline"] = self.past_deadline
+        return out
 
     def publish_diagnostics(self) -> None:
         state = self.loop.state
@@ -200,6 +234,7 @@ class PlantNode(Node):
         self.pub_diag.publish(hi.diagnostics(
             self.get_clock().now().nanoseconds, "hydro/plant", level, state, values,
             hardware_id=f"sim-{self.mode}"))
+        self.write_stats()  # the launch's progress reads the sample count from it
 
     def finish(self, *, exit_code: int = 0) -> None:
         """End of the run: last diagnostics, statistics file, stop spinning."""

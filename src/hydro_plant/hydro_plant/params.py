@@ -32,6 +32,7 @@ from typing import Any
 
 import yaml
 
+from hydro_msgs_py.units import rpm_to_rev_s
 from hydro_plant.errors import ConfigFileError, ParameterError
 
 __all__ = [
@@ -180,6 +181,39 @@ class PumpCircuit(_Section):
                                         "(10 V = 3000 rpm rated speed)", gt=0)
     check_valve_cracking_MPa: float = _p(0.05, "check valves tank -> lines: no line falls below "
                                          "-cracking", ge=0, le=0.1)
+    motor_natural_frequency_hz: float = _p(
+        0.0, "servomotor as a second-order speed loop (6.3): its natural frequency; "
+        "0 = off (excludes motor_time_constant_s)", ge=0, le=1000)
+    motor_damping_ratio: float = _p(0.7, "damping ratio of the second-order speed loop "
+                                    "(motor_natural_frequency_hz > 0)", gt=0, le=10)
+    motor_dead_band_rpm: float = _p(0.0, "servomotor speed dead band (6.3): speed commands "
+                                    "within +- this do not turn the pump; 0 = none", ge=0)
+    leakage_speed_gain: float = _p(0.0, "speed-dependent pump leakage (6.3): each pump's leakage "
+                                   "coefficients times 1 + gain |n| / max speed; 0 = none",
+                                   ge=0, le=10)
+
+    @property
+    def max_speed_rev_s(self) -> float:
+        """Maximum pump speed [rev/s] (Table 3-2: 3900 rpm = 65 rev/s)."""
+        return rpm_to_rev_s(self.max_speed_rpm)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.motor_natural_frequency_hz > 0 and self.motor_time_constant_s > 0:
+            raise ParameterError(
+                f"pump_circuit.motor_natural_frequency_hz = {self.motor_natural_frequency_hz!r} "
+                f"and pump_circuit.motor_time_constant_s = {self.motor_time_constant_s!r} are "
+                f"both set (allowed: one speed loop, first or second order)")
+
+    @property
+    def motor_dead_band_rev_s(self) -> float:
+        """Servomotor speed dead band [rev/s]."""
+        return rpm_to_rev_s(self.motor_dead_band_rpm)
+
+    @property
+    def drive_command_rev_s_per_V(self) -> float:
+        """Servo drive speed command scale [rev/s per V] (300 rpm/V = 5 rev/s per V)."""
+        return rpm_to_rev_s(self.drive_command_rpm_per_V)
 
 
 @dataclass(frozen=True)
@@ -206,6 +240,11 @@ class ValveCircuit(_Section):
     supply_volume_mm3: float = _p(2.5e5, "pump outlets + lines to the valve P port", gt=0)
     supply_pump_speed_rpm: float = _p(1000.0, "constant speed of each of the two supply pumps "
                                       "(5.3: always excess flow)", ge=0)
+
+    @property
+    def supply_pump_speed_rev_s(self) -> float:
+        """Speed of each of the two supply pumps [rev/s]."""
+        return rpm_to_rev_s(self.supply_pump_speed_rpm)
 
 
 @dataclass(frozen=True)

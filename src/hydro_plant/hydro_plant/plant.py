@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from hydro_plant.changes import ParameterChange, change_steps
 from hydro_plant.errors import ParameterError
 from hydro_plant.linear import pump_steady_pressures
 from hydro_plant.model import (
@@ -19,6 +20,7 @@ from hydro_plant.model import (
     model_coefficients,
     rig_step,
     stable_substeps,
+    state_columns,
 )
 from hydro_plant.params import RigParams
 
@@ -59,16 +61,19 @@ class Plant:
 
     Parameters
     ----------
-    params
-        Rig parameters.
-    mode
-        ``"pump"`` or ``"valve"``.
+    params, mode
+        Rig parameters and the drive, ``"pump"`` or ``"valve"``.
     dt
         Sample time [s] (1 kHz, as the thesis' RTWT loop).
     p_sum
         Pump drive: the pressure sum the initial state is at [MPa].
     position
         Initial position [mm]; default ``cylinder.initial_position_mm``.
+    changes
+        Parameter changes during the run (:mod:`hydro_plant.changes`): at the first
+        sample at or after each change's time the model's coefficients (and RK4
+        sub-steps) become those of the changed parameters. Empty: the same model
+        throughout.
 
     Attributes
     ----------
@@ -79,7 +84,8 @@ class Plant:
     """
 
     def __init__(self, params: RigParams, mode: str, *, dt: float = 1e-3, p_sum: float = 12.0,
-                 position: float | None = None) -> None:
+                 position: float | None = None,
+                 changes: tuple[ParameterChange, ...] = ()) -> None:
         if not dt > 0:
             raise ParameterError(f"dt = {dt!r} s is out of range (allowed: > 0)")
         self.params = params
@@ -87,20 +93,34 @@ class Plant:
         self.dt = float(dt)
         self.coeffs = model_coefficients(params, mode)
         self.substeps = stable_substeps(self.coeffs, self.dt)
-        self._X = initial_state(params, self.coeffs, position=position, p_sum=p_sum)[None, :]
+        # the second-order servomotor loop (6.3) adds the speeds' rates (state_columns)
+        columns = max([state_columns(self.coeffs),
+                       *(state_columns(c) for _, c in self._changed_coefficients(changes))])
+        self._X = np.zeros((1, columns))
+        self._X[0, :N_STATES] = initial_state(params, self.coeffs, position=position,
+                                              p_sum=p_sum)
         self._U = np.zeros(2)
         self._U[1] = self.coeffs.supply_speed if mode == "valve" else 0.0
-        self._work = make_workspace(1)
+        self._work = make_workspace(1, columns)
         self.time = 0.0
         self._steps = 0
+        # [(sample index, coefficients from it on)], the next first
+        self._pending = list(reversed(self._changed_coefficients(changes)))
+
+    def _changed_coefficients(self, changes: tuple[ParameterChange, ...]
+                              ) -> list[tuple[int, ModelCoefficients]]:
+        return [(k, model_coefficients(p, self.mode))
+                for k, p in change_steps(self.params, changes, self.dt)]
 
     @property
     def state(self) -> Array:
-        return self._X[0]
+        return self._X[0, :N_STATES]
 
     def set_state(self, state: Array) -> None:
-        """Replace the state (e.g. to start a run elsewhere)."""
-        self._X[0, :] = state
+        """Replace the state (e.g. to start a run elsewhere; the servomotors' speed rates,
+        if any, from rest)."""
+        self._X[0, :N_STATES] = state
+        self._X[0, N_STATES:] = 0.0
 
     def step(self, command: Array | tuple[float, ...]) -> None:
         """Advance one sample with the command held: [n1, n2] rev/s (pump) or [u] V (valve)."""
@@ -109,9 +129,17 @@ class Plant:
             self._U[1] = command[1]
         else:
             self._U[0] = command[0]
+        if self._pending and self._steps >= self._pending[-1][0]:
+            self._apply_change()
         rig_step(self._X, self._U, self.coeffs, self.dt, self.substeps, self._work)
         self._steps += 1
         self.time = self._steps * self.dt
+
+    def _apply_change(self) -> None:
+        """Switch to the coefficients of the change due at this sample."""
+        _, coeffs = self._pending.pop()
+        self.coeffs = coeffs
+        self.substeps = stable_substeps(coeffs, self.dt)
 
     def set_supply_speed(self, rev_per_s: float) -> None:
         """Valve drive: change the speed of the supply pumps [rev/s]."""

@@ -107,6 +107,12 @@ class DaqBackend(abc.ABC):
     def clear_watchdog_expiration(self) -> None:
         """Unlock outputs after the hardware watchdog expired (before re-arming)."""
 
+    def samples_available(self) -> int | None:
+        """Samples acquired and not yet read, for a loop that waits for the card without
+        blocking in :meth:`read` (samples available, then read); ``None``: this backend
+        cannot tell (the simulation, paced by the caller; a card in error)."""
+        return None
+
     # ------------------------------------------------------------------ helpers
     @property
     def is_open(self) -> bool:

@@ -50,7 +50,13 @@ from typing import Any
 
 from hydro_daq.backends.base import DaqBackend, Sample
 from hydro_daq.channels import ChannelMap
-from hydro_daq.errors import DaqError
+from hydro_daq.errors import (
+    SAMPLES_NO_LONGER_AVAILABLE,
+    SAMPLES_NOT_YET_AVAILABLE,
+    DaqError,
+    overrun_error,
+    read_timeout_error,
+)
 
 __all__ = ["NidaqmxBackend", "import_nidaqmx", "INSTALL_HINT"]
 
@@ -61,8 +67,6 @@ INSTALL_HINT = ("install the Python package with `.venv/bin/pip install nidaqmx=
                 "System.local().devices)")
 
 # NI-DAQmx error codes (nidaqmx.error_codes.DAQmxErrors) the backend tells apart.
-_SAMPLES_NO_LONGER_AVAILABLE = -200279
-_SAMPLES_NOT_YET_AVAILABLE = -200284
 _WATCHDOG_TIMER_NOT_SUPPORTED = -200662
 _WRITE_FAILED_BECAUSE_WATCHDOG_EXPIRED = -200678
 _INVALID_DEVICE_ID = -200220
@@ -265,6 +269,14 @@ class NidaqmxBackend(DaqBackend):
         return Sample(index=self._index, time_ns=self._index * self.channel_map.timing.period_ns,
                       volts=dict(zip(names, values, strict=True)), backlog=backlog)
 
+    def samples_available(self) -> int | None:
+        """Samples per channel acquired and not yet read (``in_stream.avail_samp_per_chan``);
+        ``None`` when the card cannot say (the next :meth:`read` reports the error)."""
+        try:
+            return int(self._ai.in_stream.avail_samp_per_chan) if self._open else None
+        except Exception:  # noqa: BLE001 - read() raises it, translated, with the safe values
+            return None
+
     def write(self, outputs: Mapping[str, float]) -> None:
         """Write every analog output [V] (validated; refused values write the safe ones)."""
         self._require_open("write")
@@ -379,14 +391,10 @@ class NidaqmxBackend(DaqBackend):
             return DaqError(f"{where}: device {cmap.device!r} or one of its channels does not "
                             f"exist (NI-DAQmx error {code}); check the device name in MAX "
                             f"and {cmap.source}: {err}", code="config")
-        if code == _SAMPLES_NO_LONGER_AVAILABLE:
-            return DaqError(f"{where}: acquisition overrun, the loop fell a whole buffer "
-                            f"behind (NI-DAQmx error {code}); safe values written",
-                            code="overrun")
-        if code == _SAMPLES_NOT_YET_AVAILABLE:
-            return DaqError(f"{where}: no sample within read_timeout_s = "
-                            f"{cmap.timing.read_timeout_s:g} s (NI-DAQmx error {code}); safe "
-                            f"values written", code="timeout")
+        if code == SAMPLES_NO_LONGER_AVAILABLE:
+            return overrun_error(where)
+        if code == SAMPLES_NOT_YET_AVAILABLE:
+            return read_timeout_error(where, cmap.timing.read_timeout_s)
         if where == "open":
             return DaqError(f"open: NI-DAQmx refused the configuration of {cmap.source}: "
                             f"{err}", code="config")

@@ -19,8 +19,9 @@ models of what the card would see and drive:
 
 ``read()`` advances the rig by one sample with the outputs last written (the first
 read returns the state at ``open()``); it never sleeps: pacing is the caller's. Faults
-for tests: :meth:`SimBackend.inject_fault` (``broken_wire``, ``stuck``, ``offset``) and
-:meth:`SimBackend.set_pressure` (over-pressure).
+for tests: :meth:`SimBackend.inject_fault` (``broken_wire``, ``stuck``, ``offset``),
+:meth:`SimBackend.set_pressure` (over-pressure) and :meth:`SimBackend.fail_reads` (the
+card's read timing out or overrunning, as NI-DAQmx's -200284 / -200279).
 """
 
 from __future__ import annotations
@@ -40,15 +41,17 @@ from hydro_daq.calibration import (
     quantise_volts,
 )
 from hydro_daq.channels import ChannelMap
-from hydro_daq.errors import DaqError
+from hydro_daq.errors import DaqError, overrun_error, read_timeout_error
 from hydro_plant.errors import ParameterError
 from hydro_plant.params import RigParams
 from hydro_plant.plant import Plant
 
-__all__ = ["Transducer", "SimBackend", "FAULTS", "default_transducers"]
+__all__ = ["Transducer", "SimBackend", "FAULTS", "READ_FAULTS", "default_transducers"]
 
 #: Fault kinds of :meth:`SimBackend.inject_fault`.
 FAULTS = ("broken_wire", "stuck", "offset")
+#: Fault kinds of :meth:`SimBackend.fail_reads`.
+READ_FAULTS = ("read_timeout", "overrun")
 
 _PRESSURES = ("pressure_a", "pressure_b", "pressure_s")
 # Which entry of the plant state each input measures, per circuit (hydro_plant.model rows).
@@ -207,8 +210,10 @@ class SimBackend(DaqBackend):
                       for c in channel_map.inputs}
         self._dt = 1.0 / channel_map.timing.sample_rate_Hz
         self._period_ns = channel_map.timing.period_ns
-        self._drive_scale = self.params.pump_circuit.drive_command_rpm_per_V / 60.0  # rev/s/V
+        self._drive_scale = self.params.pump_circuit.drive_command_rev_s_per_V
         self._faults: dict[str, tuple[str, float]] = {}
+        self._last_volts: dict[str, float] = {}  # the last reading of each input [V]
+        self._read_fault = ""  # "": reads work; else a kind of READ_FAULTS
         self._held_pressure: dict[int, float] = {}
         self._reset_state()
 
@@ -230,8 +235,20 @@ class SimBackend(DaqBackend):
         self._open = True
 
     def read(self) -> Sample:
-        """Advance one sample with the last outputs (not for the first read) and measure it."""
+        """Advance one sample with the last outputs (not for the first read) and measure it.
+
+        Raises
+        ------
+        DaqError
+            ``"timeout"`` or ``"overrun"`` while :meth:`fail_reads` says so (the safe
+            values written first, the rig not advanced), as the nidaqmx backend.
+        """
         self._require_open("read")
+        if self._read_fault:
+            self.write_safe()
+            if self._read_fault == "overrun":
+                raise overrun_error("read")
+            raise read_timeout_error("read", self.channel_map.timing.read_timeout_s)
         if self._index >= 0:
             self._step_plant()
         self._index += 1
@@ -288,8 +305,8 @@ class SimBackend(DaqBackend):
             Input signal name.
         kind
             ``"broken_wire"`` (current loop at 0 mA, about -2.5 V; a voltage output reads
-            its ``open_circuit_V``), ``"stuck"`` (reads ``value`` [V]) or ``"offset"``
-            (adds ``value`` [unit] to the measured value).
+            its ``open_circuit_V``), ``"stuck"`` (reads ``value`` [V]; NaN: its last
+            reading, frozen) or ``"offset"`` (adds ``value`` [unit] to the measured value).
         """
         if channel not in self.transducers:
             raise ParameterError(f"fault on {channel!r}: no such input "
@@ -297,15 +314,33 @@ class SimBackend(DaqBackend):
         if kind not in FAULTS:
             raise ParameterError(f"fault kind {kind!r} is not allowed "
                                  f"(allowed: {', '.join(FAULTS)})")
-        if not math.isfinite(value):
+        if kind == "stuck" and math.isnan(value):
+            value = self._last_volts.get(channel, math.nan)  # NaN still: the next reading
+        elif not math.isfinite(value):
             raise ParameterError(f"fault value {value!r} is not finite")
         self._faults[channel] = (kind, float(value))
 
+    def fail_reads(self, kind: str) -> None:
+        """Make every :meth:`read` fail from now on until :meth:`clear_faults`.
+
+        Parameters
+        ----------
+        kind
+            ``"read_timeout"`` (no sample within the map's ``read_timeout_s``: the
+            sample clock or the card stopped) or ``"overrun"`` (the input buffer
+            overwrote unread samples: the loop fell a whole buffer behind).
+        """
+        if kind not in READ_FAULTS:
+            raise ParameterError(f"read fault {kind!r} is not allowed "
+                                 f"(allowed: {', '.join(READ_FAULTS)})")
+        self._read_fault = kind
+
     def clear_faults(self, channel: str | None = None) -> None:
-        """Remove the faults of one input (or of all) and release held pressures."""
+        """Remove the faults of one input (or of all: also held pressures and read faults)."""
         if channel is None:
             self._faults.clear()
             self._held_pressure.clear()
+            self._read_fault = ""
         else:
             self._faults.pop(channel, None)
 
@@ -376,7 +411,7 @@ class SimBackend(DaqBackend):
                 tr = replace(tr, offset=tr.offset + fault[1])
             if fault is not None and fault[0] == "broken_wire":
                 v = tr.broken_wire_volts()
-            elif fault is not None and fault[0] == "stuck":
+            elif fault is not None and fault[0] == "stuck" and math.isfinite(fault[1]):
                 v = fault[1]
             else:
                 v = tr.volts(float(state[index[name]]), float(noise[k]))
@@ -384,4 +419,7 @@ class SimBackend(DaqBackend):
             v = min(max(v, lo), hi)
             out[name] = float(quantise_volts(v, bits=self.channel_map.card.bits,
                                              range_V=self.channel_map.card.range_V))
+            if fault is not None and fault[0] == "stuck" and not math.isfinite(fault[1]):
+                self._faults[name] = ("stuck", out[name])  # frozen from this reading on
+        self._last_volts = out
         return out

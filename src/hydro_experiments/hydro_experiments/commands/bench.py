@@ -66,23 +66,37 @@ def table(result: dict) -> str:
         rows.append(f"  scaling: {s['long_s']:g} s run / {s['short_s']:g} s run = "
                     f"{s['time_ratio']:.2f}x the time; peak memory {s['peak_mib_short']:.1f} -> "
                     f"{s['peak_mib_long']:.1f} MiB (records {s['record_mib_per_s']:.2f} MiB/s)")
-    ways = (("composed", ""), ("separate", "_separate"), ("separate, single", "_separate_single"))
+    ways = (("fast path", ""), ("composed, DDS", "_dds"), ("separate", "_separate"),
+            ("separate, single", "_separate_single"))
     if "lockstep_steps_per_s_pump" in d:
-        rows.append("lockstep graph [samples/s]: composed (one process, events executor) | "
-                    "a process per node, events | the same, SingleThreadedExecutor")
+        rows.append("lockstep graph [samples/s]: fast path (one process, direct calls) | "
+                    "one process, through DDS | a process per node, events | the same, "
+                    "SingleThreadedExecutor | fast path with the recorder")
         for m in ("pump", "valve"):
             rows.append(f"  {m:<5}: " + " | ".join(
-                _fmt(d[f"lockstep_steps_per_s_{m}{suffix}"]) for _w, suffix in ways))
+                _fmt(d[f"lockstep_steps_per_s_{m}{suffix}"]) for _w, suffix in ways)
+                + f" | {_fmt(d[f'lockstep_recorded_steps_per_s_{m}'])}")
+        if "lockstep_cpu_us_per_sample_pump" in d:
+            rows.append("  CPU time of the plant's thread per sample [us] (on the fast path "
+                        "the whole loop's), the same ways:")
+            for m in ("pump", "valve"):
+                rows.append(f"  {m:<5}: " + " | ".join(
+                    _fmt(d[f"lockstep_cpu_us_per_sample_{m}{suffix}"]) for _w, suffix in ways))
     if "realtime_latency_p50_us_pump" in d:
-        rows.append("realtime loop, latency sensor stamp -> command [us]")
-        for m in ("pump", "valve"):
-            for way, suffix in ways:
-                rows.append(
-                    f"  {m}, {way:<16}: p50 {_fmt(d[f'realtime_latency_p50_us_{m}{suffix}'])}  "
-                    f"p99 {_fmt(d[f'realtime_latency_p99_us_{m}{suffix}'])}  "
-                    f"max {_fmt(d[f'realtime_latency_max_us_{m}{suffix}'])}  missed "
-                    f"{100 * d[f'realtime_missed_ratio_{m}{suffix}']:.2f} %  longest run of "
-                    f"misses {d[f'realtime_max_consecutive_misses_{m}{suffix}']}")
+        rows.append("realtime loop, latency sensor stamp -> command [us]; the loop thread's "
+                    "CPU time per sample [% of the period]; the host's steal [%]")
+        runs = [(m, way, suffix) for m in ("pump", "valve") for way, suffix in ways]
+        runs += [(m, "daq-sim, composed", f"_daq_{m}") for m in ("pump", "valve")]
+        for m, way, suffix in runs:
+            name = f"daq_{m}" if suffix.startswith("_daq") else f"{m}{suffix}"
+            rows.append(
+                f"  {m}, {way:<17}: p50 {_fmt(d[f'realtime_latency_p50_us_{name}'])}  "
+                f"p99 {_fmt(d[f'realtime_latency_p99_us_{name}'])}  "
+                f"max {_fmt(d[f'realtime_latency_max_us_{name}'])}  missed "
+                f"{_fmt(100 * d[f'realtime_missed_ratio_{name}'], ' %')}  longest run "
+                f"{_fmt(d[f'realtime_max_consecutive_misses_{name}'])}  CPU "
+                f"{_fmt(100 * d[f'realtime_loop_cpu_fraction_{name}'], ' %')}  steal "
+                f"{_fmt(100 * d[f'realtime_steal_ratio_{name}'], ' %')}")
     if "memory_duration_s" in d:
         rows.append(f"memory, lockstep pump run with the recorder, {d['memory_duration_s']:g} s "
                     f"of samples [MiB RSS, a quarter in -> end]")

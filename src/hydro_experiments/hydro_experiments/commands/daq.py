@@ -148,6 +148,8 @@ def format_status(state: str, st: dict[str, Any] | None) -> list[str]:
                      f"{st.get('commands_applied', 0)} applied, trips {st.get('trips', 0)}, "
                      f"rejected: {rejected or 'none'}, watchdog holds "
                      f"{st.get('watchdog_holds', 0)}")
+    if "command_sources" in st:  # the ROS graph's publishers of the command topic
+        lines.append(f"command sources: {st['command_sources'] or 'none'}")
     if "latency_p50_us" in st:
         lines.append(f"latency p50 {float(st['latency_p50_us']):.0f} us, p99 "
                      f"{float(st['latency_p99_us']):.0f} us, max "

@@ -8,13 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from hydro_controller.design import (
-    DEFAULT_SPOOL_POSITION,
-    DEFAULT_SUPPLY_PRESSURE,
-    DirectionDesign,
-    design_pump,
-    design_valve,
-)
+from hydro_controller import design
 from hydro_plant.errors import ParameterError
 from hydro_plant.params import load_params
 
@@ -26,10 +20,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="design bandwidth: dominant pole at -2 pi HZ")
     p.add_argument("--poles", metavar="P1,P2,P3",
                    help="desired poles in rad/s (default -2 pi HZ, -600, -700); complex as -5+3j")
-    p.add_argument("--supply-pressure", type=float, default=DEFAULT_SUPPLY_PRESSURE,
-                   metavar="MPA", help=f"valve: supply pressure (default {DEFAULT_SUPPLY_PRESSURE})")
-    p.add_argument("--spool-position", type=float, default=DEFAULT_SPOOL_POSITION, metavar="V",
-                   help=f"valve: linearisation spool command (default {DEFAULT_SPOOL_POSITION})")
+    p.add_argument("--supply-pressure", type=float, default=design.DEFAULT_SUPPLY_PRESSURE,
+                   metavar="MPA", help="valve: supply pressure (default %(default)s)")
+    p.add_argument("--spool-position", type=float, default=design.DEFAULT_SPOOL_POSITION,
+                   metavar="V", help="valve: linearisation spool command (default %(default)s)")
     p.add_argument("--params", metavar="FILE", help="rig parameter file (YAML)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.set_defaults(run=run)
@@ -59,7 +53,7 @@ def _tf_roots(tf: Any) -> tuple[list[list[float]], list[list[float]]]:
     return _clist(np.roots(tf.den)), _clist(np.roots(tf.num))
 
 
-def _direction_json(d: DirectionDesign) -> dict[str, Any]:
+def _direction_json(d: design.DirectionDesign) -> dict[str, Any]:
     return {"A": d.A.tolist(), "B": d.B.tolist(), "K": d.K[0].tolist(),
             "closed_loop_poles": _clist(d.closed_loop_poles)}
 
@@ -69,7 +63,7 @@ def design_json(args: argparse.Namespace) -> dict[str, Any]:
     params = load_params(args.params)
     poles = parse_poles(args.poles)
     if args.mode == "pump":
-        d = design_pump(params, bandwidth_hz=args.bandwidth, poles=poles)
+        d = design.design_pump(params, bandwidth_hz=args.bandwidth, poles=poles)
         a = d.analysis
         p3, z3 = _tf_roots(d.velocity_tf_3rd)
         pr, _ = _tf_roots(d.velocity_tf_reduced)
@@ -83,8 +77,9 @@ def design_json(args: argparse.Namespace) -> dict[str, Any]:
             "desired_poles": _clist(d.desired_poles), "K": d.K[0].tolist(),
             "closed_loop_poles": _clist(d.feedback.closed_loop_poles),
         }
-    d = design_valve(params, bandwidth_hz=args.bandwidth, poles=poles,
-                     supply_pressure=args.supply_pressure, spool_position=args.spool_position)
+    d = design.design_valve(params, bandwidth_hz=args.bandwidth, poles=poles,
+                            supply_pressure=args.supply_pressure,
+                            spool_position=args.spool_position)
     c = d.coefficients
     open_loop = {}
     for direction in ("extension", "retraction"):

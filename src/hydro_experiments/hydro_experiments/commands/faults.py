@@ -3,8 +3,10 @@
 Runs each scenario on the simulated graph (``daq-sim`` where the DAQ bridge is
 involved) and prints one row per scenario: its name, what must happen, what was
 observed, PASS or FAIL (``--json``: a JSON list of objects with ``scenario``,
-``expected``, ``observed``, ``passed``, ``seconds`` and ``details``). Progress lines go
-to stderr. Every process runs on a private ``ROS_DOMAIN_ID`` with
+``expected``, ``observed``, ``passed``, ``seconds`` and ``details``; ``details`` holds
+the measurements, the checks and the timing targets). A scenario passes on its checks;
+its timing targets (wall-clock rates and reaction times with a tight slack) are reported
+beside them. Progress lines go to stderr. Every process runs on a private ``ROS_DOMAIN_ID`` with
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and is stopped by pid.
 
 Options: ``--only NAME[,NAME]`` runs some scenarios, ``--list`` lists them (with what
@@ -19,7 +21,6 @@ unknown scenario name).
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import sys
 import tempfile
@@ -51,6 +52,7 @@ def _row(text: str, indent: str, width: int = 100) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from hydro_experiments.faults import SCENARIOS, FaultsError, run_campaign
+    from hydro_experiments.faults.results import report_json
 
     if args.list:
         for name, sc in SCENARIOS.items():
@@ -67,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
                                                        flush=True))
     failed = [r for r in results if not r.passed]
     if args.json:
-        print(json.dumps([r.to_dict() for r in results], indent=1))
+        print(report_json(results))
     else:
         for r in results:
             print(f"{'PASS' if r.passed else 'FAIL'}  {r.scenario}  ({r.seconds:.1f} s)")

@@ -1,4 +1,5 @@
-"""``hydro launch``: run a test on the node graph (each node its own process)."""
+"""``hydro launch``: run a test on the node graph (the loop's nodes in one process on the
+fast path by default; ``--separate``: each node its own process)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,16 @@ from pathlib import Path
 
 from hydro_experiments.commands.simulate import add_signal_options, config_from_args
 from hydro_experiments.launch import CLOCKS, SOURCES, launch
+from hydro_experiments.live_view import DEFAULT_PORT
+from hydro_experiments.progress import sample_progress
+
+
+def add_foxglove_option(p: argparse.ArgumentParser) -> None:
+    """``--foxglove [PORT]``: the live view with the graph (``hydro launch``, ``hydro
+    experiment``)."""
+    p.add_argument("--foxglove", type=int, nargs="?", const=DEFAULT_PORT, metavar="PORT",
+                   help=f"also serve the graph's topics live to Foxglove on "
+                        f"ws://127.0.0.1:PORT (default {DEFAULT_PORT}; 0: any free port)")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -23,10 +34,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workdir", metavar="DIR", help="keep params and logs here")
     p.add_argument("--executor", choices=("events", "single"), default="events",
                    help="rclpy executor of the nodes (default events)")
-    p.add_argument("--composed", action="store_true",
-                   help="run the plant (or DAQ bridge), estimator, controller and reference "
-                        "in one process on one executor (the recorder keeps its own); "
-                        "realtime: the loop polls, keeping one core busy")
+    add_process_options(p)
     p.add_argument("--channel-map", metavar="FILE",
                    help="--source daq/daq-sim: channel map YAML (default: the shipped "
                         "Appendix D map of the mode)")
@@ -35,8 +43,22 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--arm", action="store_true",
                    help="--source daq: arm the rig right after configuring it (default: wait "
                         "for `hydro daq arm`)")
+    add_foxglove_option(p)
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.set_defaults(run=run)
+
+
+def add_process_options(p: argparse.ArgumentParser) -> None:
+    """``--separate`` / ``--composed`` / ``--dds``: how the graph's nodes share processes."""
+    way = p.add_mutually_exclusive_group()
+    way.add_argument("--separate", dest="composed", action="store_false", default=None,
+                     help="each node its own process (what ros2 launch starts)")
+    way.add_argument("--composed", dest="composed", action="store_true",
+                     help="the plant (or DAQ bridge), estimator, controller and reference in "
+                          "one process (the recorder keeps its own); the default")
+    p.add_argument("--dds", dest="fast_path", action="store_false",
+                   help="composed: the nodes hand each other the samples through DDS, not by "
+                        "direct calls (the fast path)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -46,10 +68,11 @@ def run(args: argparse.Namespace) -> int:
         daq["channel_map_file"] = str(Path(args.channel_map).resolve())
     if args.calibration:
         daq["calibration_file"] = str(Path(args.calibration).resolve())
-    result = launch(config, clock=args.clock, source=args.source, record=args.record,
-                    workdir=args.workdir, executor=args.executor, echo=not args.json,
-                    composed=args.composed,
-                    arm=args.arm, daq=daq)
+    with sample_progress("launch", config.duration, enabled=not args.json) as progress:
+        result = launch(config, clock=args.clock, source=args.source, record=args.record,
+                        workdir=args.workdir, executor=args.executor, echo=not args.json,
+                        composed=args.composed, fast_path=args.fast_path, arm=args.arm,
+                        daq=daq, foxglove=args.foxglove, progress=progress)
     summary = {"ok": result.ok, "exit_codes": result.exit_codes,
                "wall_time_s": round(result.wall_time_s, 3), "workdir": str(result.workdir),
                "record": str(result.record) if result.record else None,

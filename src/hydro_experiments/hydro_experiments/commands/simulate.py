@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from hydro_experiments.runconfig import REFERENCES, run_config
+from hydro_analysis.runconfig import REFERENCES, run_config
 
 
 def add_signal_options(p: argparse.ArgumentParser) -> None:
@@ -49,7 +49,11 @@ def config_from_args(args: argparse.Namespace):  # type: ignore[no-untyped-def]
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help="run the closed loop offline (no ROS) to a .npz file")
     add_signal_options(p)
-    p.add_argument("--out", required=True, metavar="FILE.npz", help="output file")
+    p.add_argument("--out", required=True, metavar="FILE.npz",
+                   help="output file: t and one SI array per record channel (x_meas, p_a_hat, "
+                        "n1_cmd, u, ...; hydro_msgs_py.channels)")
+    p.add_argument("--bag", metavar="DIR",
+                   help="also write the run as the graph's rosbag2 bag (for hydro analyze)")
     p.set_defaults(run=run)
 
 
@@ -57,7 +61,7 @@ def summary(records: dict) -> str:
     """Tracking and filter performance of a run, one line each (SI records in, mm out)."""
     import numpy as np
 
-    from hydro_experiments.analysis.filtering import errors_against_truth
+    from hydro_analysis.filtering import errors_against_truth
 
     lines = []
     if np.all(np.isfinite(records["x_ref"])):
@@ -84,5 +88,9 @@ def run(args: argparse.Namespace) -> int:
     records = simulate(config)
     path = save(records, args.out)
     print(f"wrote {path} ({config.steps} samples at {1 / config.dt:g} Hz)", file=sys.stderr)
+    if args.bag:
+        from hydro_bag import write_records_bag
+
+        print(f"wrote bag {write_records_bag(records, args.bag)}", file=sys.stderr)
     print(summary(records), file=sys.stderr)
     return 0

@@ -32,7 +32,7 @@ import argparse
 import array
 import time
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import TYPE_CHECKING, Any
 
@@ -68,24 +68,28 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     help="longest discovery time (default 4 s)")
     ls.set_defaults(run=run_list)
 
-    echo = psub.add_parser("echo", help="print the messages of a topic (YAML)")
-    echo.add_argument("topic", metavar="TOPIC")
+    echo = _topic_action(psub, "echo", "print the messages of a topic (YAML)", run_echo)
     echo.add_argument("--count", type=int, default=0, metavar="N",
                       help="stop after N messages (default: until Ctrl-C)")
     echo.add_argument("--once", action="store_true", help="print one message and stop")
-    echo.add_argument("--timeout", type=float, default=5.0, metavar="S",
-                      help="wait this long for a publisher (default 5 s)")
-    echo.set_defaults(run=run_echo)
 
-    hz = psub.add_parser("hz", help="rate of a topic (average, period min/max/std)")
-    hz.add_argument("topic", metavar="TOPIC")
+    hz = _topic_action(psub, "hz", "rate of a topic (average, period min/max/std)", run_hz)
     hz.add_argument("--window", type=int, default=10000, metavar="N",
                     help="statistics over the last N messages (default 10000)")
     hz.add_argument("--duration", type=float, default=0.0, metavar="S",
                     help="stop after S seconds of measuring (default: until Ctrl-C)")
-    hz.add_argument("--timeout", type=float, default=5.0, metavar="S",
-                    help="wait this long for a publisher (default 5 s)")
-    hz.set_defaults(run=run_hz)
+
+
+def _topic_action(psub: argparse._SubParsersAction, name: str, text: str,
+                  run: Callable[[argparse.Namespace], int]) -> argparse.ArgumentParser:
+    """The parser of an action on one topic: ``TOPIC`` and the ``--timeout`` [s] for its
+    publisher; ``run`` runs it."""
+    p = psub.add_parser(name, help=text)
+    p.add_argument("topic", metavar="TOPIC")
+    p.add_argument("--timeout", type=float, default=5.0, metavar="S",
+                   help="wait this long for a publisher (default 5 s)")
+    p.set_defaults(run=run)
+    return p
 
 
 # --------------------------------------------------------------------------------------
@@ -206,7 +210,7 @@ def _wait_for_publisher(node: Node, executor: Any, topic: str, timeout: float) -
 
 def _subscribe(node: Node, topic: str, types: list[str], callback: Any, *, raw: bool,
                depth: int) -> Any:
-    from hydro_experiments.recorder_node import matching_qos, message_class
+    from hydro_bag.qos import matching_qos, message_class
 
     cls = message_class(types[0])
     return node.create_subscription(cls, topic, callback,
