@@ -143,9 +143,23 @@ def test_daq_sim_tracks_like_the_pure_simulation(tmp_path, ros_domain, mode, ref
 
 # --------------------------------------------------------------------------- watchdog
 REALTIME = pytest.param("realtime", marks=pytest.mark.realtime)
+# serial like the campaign's controller_killed: it judges a whole graph's safety timing (one
+# parallel run had the safe outputs 1 s late, the cause not found: see _after_the_kill)
+LOCKSTEP = pytest.param("lockstep", marks=pytest.mark.serial)
 
 
-@pytest.mark.parametrize("clock", ["lockstep", REALTIME])
+def _after_the_kill(graph: Graph, statuses: list[dict], t_kill: int) -> str:
+    """What a failure shows: the bridge's statuses after the kill and its log's end."""
+    rows = [f"{(int(s['received_ns']) - t_kill) / MS:8.1f} ms: safe {s.get('outputs_safe')} "
+            f"since {(int(s.get('safe_since_wall_ns') or 0) - t_kill) / MS:.1f} ms, holds "
+            f"{s.get('watchdog_holds')}, {s.get('supervisor')}, sample {s.get('sample_time_s')}"
+            for s in statuses if int(s["received_ns"]) > t_kill]
+    log = graph.workdir / "daq.log"
+    tail = log.read_text(errors="replace").splitlines()[-15:] if log.exists() else []
+    return "\n".join(["statuses after the kill:", *rows, "daq.log:", *tail])
+
+
+@pytest.mark.parametrize("clock", [LOCKSTEP, REALTIME])
 def test_a_killed_controller_gets_safe_outputs_within_the_watchdog_time(rig, clock) -> None:
     if clock == "lockstep":  # the whole graph; the controller process is killed
         graph = rig("pump", "lockstep")
@@ -168,6 +182,8 @@ def test_a_killed_controller_gets_safe_outputs_within_the_watchdog_time(rig, clo
                               "safe outputs after the kill", since_ns=t_kill)
         tripped = probe.wait_for(lambda s: s["supervisor"] == "tripped", 10, "the trip",
                                  since_ns=t_kill)
+        with probe.lock:
+            statuses = list(probe.statuses)
     safe_ns = int(safe["safe_since_wall_ns"])
     reaction_ms = (safe_ns - t_kill) / MS
     silence_ms = (safe_ns - int(safe["last_command_wall_ns"])) / MS
@@ -191,7 +207,8 @@ def test_a_killed_controller_gets_safe_outputs_within_the_watchdog_time(rig, clo
                              - int(tripped["last_command_sample_ns"]))) / MS) \
         if clock == "realtime" else 0.0
     print(f"{clock}: the loop fell {behind_ms:.1f} ms behind the wall clock meanwhile")
-    assert reaction_ms <= in_flight_ms + WATCHDOG_MS + ALLOWANCE_MS + behind_ms
+    assert reaction_ms <= in_flight_ms + WATCHDOG_MS + ALLOWANCE_MS + behind_ms, \
+        _after_the_kill(graph, statuses, t_kill)
     if clock == "lockstep":  # the hold: wall-clock silence
         assert WATCHDOG_MS - 1.0 <= silence_ms <= WATCHDOG_MS + ALLOWANCE_MS
     else:  # the supervisor trips on the sample clock, exactly the watchdog time later
