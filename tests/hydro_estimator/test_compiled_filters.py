@@ -20,7 +20,13 @@ from filterpy.kalman import KalmanFilter
 
 from hydro_analysis.runconfig import run_config
 from hydro_estimator import EstimatorConfig, PerSigmaPointUKF, make_estimator
-from hydro_estimator.compiled import kf_step, pack_coefficients, ukf_sample, unpack_coefficients
+from hydro_estimator.compiled import (
+    kf_step,
+    pack_coefficients,
+    ukf_sample,
+    unpack_coefficients,
+    upper_cholesky,
+)
 from hydro_experiments.simulate import simulate
 from hydro_msgs_py.units import M_PER_MM, PA_PER_MPA, RAD_S_PER_REV_S
 from hydro_plant.errors import ParameterError
@@ -201,3 +207,29 @@ def test_the_compiled_update_keeps_filterpys_innovation_and_its_covariance(mode:
         assert np.max(np.abs(S - S_ref) / np.outer(sd, sd)) < 1e-9
         checked += 1
     assert checked > STEPS - 5
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_compiled_cholesky_factor_is_lapacks(seed: int) -> None:
+    """The UKF's sigma-point factor (a loop, not LAPACK): U upper triangular with
+    U^T U = P, equal to NumPy's factor to rounding on covariances of the filter's
+    scales (entries to 1e-13 of their column's scale); a matrix that is not positive
+    definite is refused as by NumPy, one with NaN too."""
+    rng = np.random.default_rng(seed)
+    scale = np.array([1e-2, 1.0, 1e-3, 1e-3])  # mm, mm/s, MPa, MPa: P's spread of scales
+    Q, _ = np.linalg.qr(rng.normal(size=(4, 4)))  # correlations with eigenvalues 0.2-1
+    P = scale[:, None] * (Q @ np.diag(rng.uniform(0.2, 1.0, 4)) @ Q.T) * scale[None, :]
+    P = (P + P.T) / 2
+    U = upper_cholesky(P)
+    np.testing.assert_array_equal(np.tril(U, -1), 0.0)
+    # column j of U is bounded by sqrt(P_jj): the scale of its rounding
+    column_scale = np.sqrt(np.diag(P))[None, :]
+    assert np.all(np.abs(U - np.linalg.cholesky(P).T) <= 1e-13 * column_scale)
+    np.testing.assert_allclose(U.T @ U, P, rtol=1e-12, atol=1e-15 * np.abs(P).max())
+    indefinite = P - 2 * np.abs(P).max() * np.eye(4)
+    with pytest.raises(np.linalg.LinAlgError):
+        np.linalg.cholesky(indefinite)
+    # NaN: refused as numba's LAPACK wrapper refused it (NumPy returns NaN instead)
+    for broken in (indefinite, np.where(np.eye(4) > 0, np.nan, P)):
+        with pytest.raises(np.linalg.LinAlgError):
+            upper_cholesky(broken)

@@ -27,6 +27,9 @@ VALVE_Q = (2.36e-6, 2.36e-11, 5.77e-12, 6.55e-12)  # diagonal of Q, Eq. (4.117)
 # compiled: one numba kernel per sample (hydro_estimator.compiled); filterpy: filterpy's
 # KalmanFilter / UnscentedKalmanFilter (the reference)
 FILTER_BACKENDS = ("compiled", "filterpy")
+#: Every this many steps a filter checks that P is positive definite (a Cholesky
+#: factorisation every sample would cost a third of the KF).
+REPAIR_CHECK_EVERY = 100
 
 
 def measurement_noise(params: RigParams) -> Array:

@@ -8,12 +8,17 @@ so that both agree to rounding. NaN channels are left out of the update (the row
 ``H``/``R`` or of h[] of the finite channels); with none left the sample is
 predict-only.
 
-The Cholesky factor of the sigma points and the innovation inverse are LAPACK's
-(through numba), the very functions the ``filterpy`` backend's hooks call: the UKF's
-sigma points ``x +- U_k`` have ``|U_k|`` about 1e-5 of ``|x|`` in the pressures, so a
-last-bit difference in ``U`` moves a sigma point by an ulp of ``x`` — 1e-11 of its
-spread — and P by 1e-10 over a few hundred samples (the size of the difference between
-the ``filterpy`` backend and stock filterpy, :class:`~hydro_estimator.PerSigmaPointUKF`).
+The UKF's Cholesky factor of the sigma points is a loop here (:func:`upper_cholesky`:
+0.05 us against 0.19 us for LAPACK through numba at n = 4), the innovation inverse
+LAPACK's (through numba); both are the very functions the ``filterpy`` backend's hooks
+call: the UKF's sigma points ``x +- U_k`` have ``|U_k|`` about 1e-5 of ``|x|`` in the
+pressures, so a last-bit difference in ``U`` moves a sigma point by an ulp of ``x`` —
+1e-11 of its spread — and P by 1e-10 over a few hundred samples (the size of the
+difference between the ``filterpy`` backend and stock filterpy, which factors with
+SciPy: :class:`~hydro_estimator.PerSigmaPointUKF`). A hand-written Gauss-Jordan inverse
+(0.05 us against 0.6) was tried and left out: called inside the kernel and from
+filterpy's ``update``, whose products are NumPy's, it gave P differences of 3e-10 over
+400 samples, where LAPACK's inverse gives none.
 The small matrix products (n = 4 states, m <= 3 channels) are loops, faster than BLAS
 calls at these sizes. Most of a sample's few microseconds is numba's argument unboxing:
 the model's coefficients therefore travel as a float array (:func:`pack_coefficients`),
@@ -63,11 +68,28 @@ def unpack_coefficients(a: Array) -> ModelCoefficients:
 # --------------------------------------------------------------------------- linear algebra
 @njit(cache=True)
 def upper_cholesky(P: Array) -> Array:
-    """Upper-triangular U with U^T U = P (filterpy's convention for ``sqrt_method``).
+    """Upper-triangular U with U^T U = P (filterpy's convention for ``sqrt_method``), from
+    P's upper triangle, row by row.
 
-    Raises ``numpy.linalg.LinAlgError`` when P is not positive definite.
+    Raises ``numpy.linalg.LinAlgError`` when P is not positive definite (a pivot that is
+    not > 0, NaN included, as LAPACK).
     """
-    return np.ascontiguousarray(np.linalg.cholesky(P).T)
+    n = P.shape[0]
+    U = np.zeros((n, n))
+    for j in range(n):
+        d = P[j, j]
+        for k in range(j):
+            d -= U[k, j] * U[k, j]
+        if not d > 0.0:
+            raise np.linalg.LinAlgError("Matrix is not positive definite.")
+        d = math.sqrt(d)
+        U[j, j] = d
+        for i in range(j + 1, n):
+            acc = P[j, i]
+            for k in range(j):
+                acc -= U[k, j] * U[k, i]
+            U[j, i] = acc / d
+    return U
 
 
 @njit(cache=True)

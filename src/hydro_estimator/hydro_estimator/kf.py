@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 
 from hydro_estimator.common import (
     PUMP_Q,
+    REPAIR_CHECK_EVERY,
     Estimate,
     EstimatorConfig,
     FilterHealth,
@@ -138,8 +139,10 @@ class PumpKalmanFilter:
             kf.y, kf.S = self._y[:m], self._S[:m, :m]  # as filterpy keeps them
         else:
             m, ok = self._filterpy_step(z), None
-        self.health.count_update(m, len(z))
-        self._check(ok)
+        if m < len(z):  # the calls skipped when there is nothing to do (as the UKF's)
+            self.health.count_update(m, len(z))
+        if ok is not True or not self.health.steps % REPAIR_CHECK_EVERY:
+            self._check(ok)
         return self.estimate()
 
     def _filterpy_step(self, z: Array) -> int:
@@ -158,13 +161,13 @@ class PumpKalmanFilter:
         return Estimate.of_state(self.kf.x, self.gamma)
 
     def _check(self, ok: bool | None = None) -> None:
-        """Repair P when its diagonal is not finite and positive, or (every 100 steps)
-        when it is not positive definite (a Cholesky factorisation each sample would
-        cost a third of the filter). ``ok``: that diagonal test, done already."""
+        """Repair P when its diagonal is not finite and positive, or (every
+        ``REPAIR_CHECK_EVERY`` steps) when it is not positive definite. ``ok``: that
+        diagonal test, done already."""
         if ok is None:
             d = self.kf.P.diagonal()
             ok = d.min() > 0.0 and math.isfinite(d.sum())
-        if ok and self.health.steps % 100:
+        if ok and self.health.steps % REPAIR_CHECK_EVERY:
             return
         P, what = repair_covariance(self.kf.P, self.P0)
         if what:

@@ -37,6 +37,7 @@ from filterpy.kalman import JulierSigmaPoints, UnscentedKalmanFilter
 from numpy.typing import NDArray
 
 from hydro_estimator.common import (
+    REPAIR_CHECK_EVERY,
     VALVE_Q,
     Estimate,
     EstimatorConfig,
@@ -165,8 +166,11 @@ class _ValveFilterBase(UnscentedKalmanFilter):
         if not_run is not None:
             return not_run
         m, finite = self._sample(z, float(spool_command))
-        self.health.count_update(m, len(z))
-        self._check(finite=finite)
+        health = self.health
+        if m < len(z):  # the calls skipped when there is nothing to do: 0.3 us a sample
+            health.count_update(m, len(z))
+        if finite is not True or not health.steps % REPAIR_CHECK_EVERY:
+            self._check(finite=finite)
         return self.estimate()
 
     def _sample(self, z: Array, u: float) -> tuple[int, bool | None]:
@@ -195,13 +199,14 @@ class _ValveFilterBase(UnscentedKalmanFilter):
         """Repair P when it is not finite or (``force``, or every 100 steps) not PD.
 
         The next predict's Cholesky factorisation checks positive definiteness on
-        every step anyway; a failure there calls this with ``force``. ``finite``: P's
+        every step anyway; a failure there calls this with ``force``. (``step`` calls
+        this only when there may be something to do.) ``finite``: P's
         finiteness, checked already.
         """
         P = self.P
         if finite is None:
             finite = bool(np.all(np.isfinite(P)))
-        if not force and finite and self.health.steps % 100:
+        if not force and finite and self.health.steps % REPAIR_CHECK_EVERY:
             return
         P, what = repair_covariance(P, self.P0)
         if what:
