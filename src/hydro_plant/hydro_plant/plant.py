@@ -102,6 +102,10 @@ class Plant:
         self._U = np.zeros(2)
         self._U[1] = self.coeffs.supply_speed if mode == "valve" else 0.0
         self._work = make_workspace(1, columns)
+        # compile (or load from numba's cache) now, not at the first sample: that took
+        # 0.25-0.5 s, in a lockstep DAQ bridge with its lock held (the watchdog waited)
+        rig_step(self._X.copy(), self._U.copy(), self.coeffs, self.dt, self.substeps,
+                 make_workspace(1, columns))
         self.time = 0.0
         self._steps = 0
         # [(sample index, coefficients from it on)], the next first
