@@ -4,8 +4,11 @@ the run record (hydro_daq.watchdog, .lockstep, .arming, .bridge_config, .health)
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
+import threading
+import time
 from typing import Any
 
 import pytest
@@ -23,7 +26,7 @@ from hydro_daq.errors import SafetyError
 from hydro_daq.health import RunRecord, applied, diagnostic_status
 from hydro_daq.lockstep import Match, match_command
 from hydro_daq.safety import Command, Decision, Event, Reason, State, default_safety_config
-from hydro_daq.watchdog import MIN_WAIT_NS, Action, LockstepWatchdog
+from hydro_daq.watchdog import MIN_WAIT_NS, Action, LockstepWatchdog, run_watchdog
 from hydro_plant.errors import ParameterError
 
 MS = 1_000_000
@@ -105,6 +108,32 @@ def test_a_command_between_hold_and_trip_is_applied_and_releases_the_hold() -> N
 def test_watchdog_trip_message_names_the_sample_and_limits() -> None:
     text = WD.trip_message(42, TRIP + 3 * MS)
     assert "sample 42" in text and "2003 ms" in text and "< 2000 ms" in text
+
+
+def test_a_late_watchdog_step_is_reported_with_what_held_it_up() -> None:
+    """The watchdog thread reports a step that ended ``late_ns`` after it was due (here
+    steps 3, 5 and 7 block, as a lock held elsewhere would), up to ``reports`` times;
+    steps on time, and late ones while nothing is watched, are not reported."""
+    stop, steps, warnings = threading.Event(), [], []
+
+    def step() -> int:
+        steps.append(len(steps))
+        if len(steps) in (3, 5, 7):
+            time.sleep(0.08)  # the hold-up under test, not a synchronisation
+        if len(steps) == 30:
+            stop.set()
+        return MS
+
+    run_watchdog(step, stop, warn=warnings.append, late_ns=50 * MS, reports=2)
+    assert len(steps) == 30 and len(warnings) == 2, warnings
+    took = [float(re.search(r"the step took ([0-9.]+) ms", w).group(1)) for w in warnings]
+    assert min(took) >= 80.0, warnings
+    assert "no more of these" in warnings[1] and "no more" not in warnings[0]
+    steps.clear()
+    warnings.clear()
+    stop.clear()
+    run_watchdog(step, stop, warn=warnings.append, watched=lambda: False, late_ns=50 * MS)
+    assert len(steps) == 30 and warnings == []  # nothing watched: nothing depended on it
 
 
 @pytest.mark.parametrize(("timeout", "trip"), [(0, TRIP), (TIMEOUT, -1), (1.5, TRIP)])

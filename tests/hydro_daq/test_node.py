@@ -155,7 +155,7 @@ def _after_the_kill(graph: Graph, statuses: list[dict], t_kill: int) -> str:
             f"{s.get('watchdog_holds')}, {s.get('supervisor')}, sample {s.get('sample_time_s')}"
             for s in statuses if int(s["received_ns"]) > t_kill]
     log = graph.workdir / "daq.log"
-    tail = log.read_text(errors="replace").splitlines()[-15:] if log.exists() else []
+    tail = log.read_text(errors="replace").splitlines()[-60:] if log.exists() else []
     return "\n".join(["statuses after the kill:", *rows, "daq.log:", *tail])
 
 

@@ -235,6 +235,9 @@ class BridgeCycle:
         The bridge was armed at least once (``duration`` counts from the first arming).
     armed_source : Source or None
         The command publisher the bridge was armed with.
+    watched : bool
+        The wall-clock watchdog watched at its last step (a run going, armed, a command
+        accepted since arming).
     """
 
     def __init__(self, bridge: Bridge, *, lockstep: bool, watchdog: LockstepWatchdog,
@@ -248,6 +251,7 @@ class BridgeCycle:
         self.steady = SteadyCommands(watchdog.timeout_ns // 2)
         self.armed_once = False
         self.armed_source: Source | None = None
+        self.watched = False
         self.command_topic = command_topic
         self._graph_checked_ns: int | None = None
         self._run = _RunState(awaiting_since_ns=self.hooks.monotonic_ns())
@@ -463,6 +467,7 @@ class BridgeCycle:
         the wait until the next ask [ns]."""
         bridge, run = self.bridge, self._run
         watching = running and bridge.supervisor.state == State.ARMED and run.command_since_arm
+        self.watched = watching
         d = self.watchdog.decide(self.hooks.monotonic_ns(), run.awaiting_since_ns,
                                  watching=watching, held=run.held)
         if d.action == Action.NONE:

@@ -422,7 +422,8 @@ class DaqNode(TransitionReports, DirectLoop, LifecycleNode):
     def _watchdog_loop(self) -> None:
         """The wall-clock watchdog thread (:mod:`hydro_daq.watchdog`)."""
         set_timer_slack_ns(10_000)
-        run_watchdog(self._watchdog_step, self._wd_stop)
+        run_watchdog(self._watchdog_step, self._wd_stop, warn=self.get_logger().warning,
+                     watched=lambda: self.cycle is not None and self.cycle.watched)
 
     def _watchdog_step(self) -> int:
         with self._lock:

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
@@ -40,6 +41,10 @@ __all__ = ["Action", "WatchdogDecision", "LockstepWatchdog", "realtime_priority"
 IDLE_WAIT_NS = 5_000_000
 #: Shortest wait of the thread [ns] (no busy loop at a deadline).
 MIN_WAIT_NS = 100_000
+#: A step that ends this much after it was due is reported (:func:`run_watchdog`) [ns],
+#: the first this many times.
+LATE_NS = 50_000_000
+LATE_REPORTS = 10
 
 
 class Action(str, Enum):
@@ -148,9 +153,30 @@ def realtime_priority(priority: int = 10) -> bool:
     return True
 
 
-def run_watchdog(step: Callable[[], int], stop: threading.Event) -> None:
+def run_watchdog(step: Callable[[], int], stop: threading.Event, *,
+                 warn: Callable[[str], None] | None = None,
+                 watched: Callable[[], bool] = lambda: True, late_ns: int = LATE_NS,
+                 reports: int = LATE_REPORTS) -> None:
     """The body of the watchdog thread: SCHED_FIFO if granted (:func:`realtime_priority`),
-    then ``step()`` (ask and act; the wait until the next ask [ns]) until ``stop``."""
+    then ``step()`` (ask and act; the wait until the next ask [ns]) until ``stop``.
+
+    A step that ends more than ``late_ns`` after it was due while ``watched()`` (the
+    outputs depended on it) is reported to ``warn``, the first ``reports`` of them: how
+    late the thread woke (the machine or the interpreter lock held it) and how long the
+    step took (the node's lock held elsewhere), so that a late hold says why in the
+    node's log.
+    """
     realtime_priority()
+    due, late = time.monotonic_ns(), 0
     while not stop.is_set():
-        stop.wait(step() * 1e-9)
+        woke = time.monotonic_ns()
+        wait_ns = step()
+        done = time.monotonic_ns()
+        if warn is not None and done - due > late_ns and late < reports and watched():
+            late += 1
+            warn(f"watchdog: a step ended {(done - due) / 1e6:.0f} ms after it was due: the "
+                 f"thread woke {(woke - due) / 1e6:.1f} ms late (the machine or the interpreter "
+                 f"lock), the step took {(done - woke) / 1e6:.1f} ms (the node's lock)"
+                 + (" (no more of these are logged)" if late == reports else ""))
+        due = done + wait_ns
+        stop.wait(wait_ns * 1e-9)
