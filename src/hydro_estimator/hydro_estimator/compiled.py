@@ -15,10 +15,9 @@ call: the UKF's sigma points ``x +- U_k`` have ``|U_k|`` about 1e-5 of ``|x|`` i
 pressures, so a last-bit difference in ``U`` moves a sigma point by an ulp of ``x`` —
 1e-11 of its spread — and P by 1e-10 over a few hundred samples (the size of the
 difference between the ``filterpy`` backend and stock filterpy, which factors with
-SciPy: :class:`~hydro_estimator.PerSigmaPointUKF`). A hand-written Gauss-Jordan inverse
-(0.05 us against 0.6) was tried and left out: called inside the kernel and from
-filterpy's ``update``, whose products are NumPy's, it gave P differences of 3e-10 over
-400 samples, where LAPACK's inverse gives none.
+SciPy: :class:`~hydro_estimator.PerSigmaPointUKF`). The inverse stays LAPACK's: a loop
+inverse (0.05 us against 0.6) parts the kernel from filterpy's ``update``, whose products
+are NumPy's, by 3e-10 in P over 400 samples.
 The small matrix products (n = 4 states, m <= 3 channels) are loops, faster than BLAS
 calls at these sizes. Most of a sample's few microseconds is numba's argument unboxing:
 the model's coefficients therefore travel as a float array (:func:`pack_coefficients`),
