@@ -10,6 +10,7 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 from rosbags.interfaces import ConnectionExtRosbag2
 
+import hydro_bag.arrays as arrays_module
 from hydro_bag import (
     BagError,
     BagReader,
@@ -146,6 +147,52 @@ def test_joint_names_that_change_give_nan_where_absent(tmp_path: Path) -> None:
     assert_array_equal(a.fields["a/position"], [1.0, np.nan])
     assert_array_equal(a.fields["b/position"], [2.0, 3.0])
     assert_array_equal(a.fields["c/position"], [np.nan, 4.0])
+
+
+def _arrays_both_ways(path: Path, monkeypatch: pytest.MonkeyPatch) -> tuple[dict, dict]:
+    fast = read_arrays(path)
+    with monkeypatch.context() as m:
+        m.setattr(arrays_module, "_DECODERS", {})  # every message through rosbags
+        slow = read_arrays(path)
+    return fast, slow
+
+
+def test_the_graphs_types_decode_as_rosbags_decodes_them(tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    """JointState and FluidPressure go through hydro_msgs_py.cdr's decoders: the same
+    arrays, dtypes and skipped fields as rosbags' deserializer gives, also for joint names
+    that change from message to message."""
+    rng = np.random.default_rng(3)
+    with BagWriter(tmp_path / "b") as w:
+        w.add_topic("/joint_states", JS)
+        w.add_topic("/pressure_a", FP)
+        for k in range(50):
+            names = ["cylinder", "pump_2"] if k % 7 else ["pump_2", "valve"]
+            w.write("/joint_states", T0 + k, _js(T0 + k * PERIOD, names, list(rng.normal(size=2)),
+                                                 list(rng.normal(size=2))))
+            w.write("/pressure_a", T0 + k, _fp(T0 + k * PERIOD + 999, float(rng.normal())))
+    fast, slow = _arrays_both_ways(tmp_path / "b", monkeypatch)
+    assert fast.keys() == slow.keys() == {"/joint_states", "/pressure_a"}
+    for topic, a in fast.items():
+        b = slow[topic]
+        assert a.skipped == b.skipped and a.fields.keys() == b.fields.keys()
+        assert_array_equal(a.stamp, b.stamp)
+        assert_array_equal(a.log_time, b.log_time)
+        for key, values in a.fields.items():
+            assert values.dtype == b.fields[key].dtype, key
+            assert_array_equal(values, b.fields[key])
+    assert np.isnan(fast["/joint_states"].fields["valve/position"]).sum() == 42
+
+
+def test_bytes_the_fast_decoder_refuses_go_to_rosbags(tmp_path: Path) -> None:
+    """A message in big-endian CDR is not for hydro_msgs_py.cdr: rosbags reads it."""
+    with BagWriter(tmp_path / "b") as w:
+        w.add_topic("/pressure_a", FP)
+        msg = TS.types[FP](header=_header(T0, "a"), fluid_pressure=3.5e6, variance=2.0)
+        w.write("/pressure_a", T0, bytes(TS.serialize_cdr(msg, FP, little_endian=False)))
+    a = read_arrays(tmp_path / "b")["/pressure_a"]
+    assert_array_equal(a.fields["fluid_pressure"], [3.5e6])
+    assert_array_equal(a.stamp, [T0])
 
 
 def test_nested_and_fixed_array_fields_are_flattened(tmp_path: Path) -> None:

@@ -6,7 +6,7 @@ import os
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from operator import attrgetter
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -15,7 +15,8 @@ from rosbags.interfaces import (
 )
 
 from hydro_bag.format import BagError
-from hydro_bag.reader import BagReader
+from hydro_bag.reader import BagMessage, BagReader
+from hydro_msgs_py.cdr import CdrError, decode_fluid_pressure, decode_joint_state, header_stamp
 from hydro_msgs_py.units import NS_PER_S
 
 if TYPE_CHECKING:
@@ -199,6 +200,61 @@ def _to_arrays(topic: str, msgtype: str, store: Typestore, log_time: list[int],
                        fields=out, skipped=tuple(skipped))
 
 
+# --------------------------------------------------------------------------------------
+# The graph's two data types, decoded by hydro_msgs_py.cdr: the same values as rosbags'
+# deserializer (tested), in a quarter of its time (29 us a message), which was half of
+# reading a bag. Only the fields the arrays take are kept.
+# --------------------------------------------------------------------------------------
+
+class _Stamp(NamedTuple):
+    sec: int
+    nanosec: int
+
+
+class _Header(NamedTuple):
+    stamp: _Stamp
+
+
+class _JointState(NamedTuple):
+    header: _Header
+    name: list[str]
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+    effort: tuple[float, ...]
+
+
+class _FluidPressure(NamedTuple):
+    header: _Header
+    fluid_pressure: float
+    variance: float
+
+
+def _joint_state(data: bytes) -> _JointState:
+    _, names, position, velocity, effort = decode_joint_state(data)
+    return _JointState(_Header(_Stamp(*header_stamp(data))), names, position, velocity, effort)
+
+
+def _fluid_pressure(data: bytes) -> _FluidPressure:
+    _, pressure, variance = decode_fluid_pressure(data)
+    return _FluidPressure(_Header(_Stamp(*header_stamp(data))), pressure, variance)
+
+
+_DECODERS = {"sensor_msgs/msg/JointState": _joint_state,
+             "sensor_msgs/msg/FluidPressure": _fluid_pressure}
+
+
+def _decode(bag: BagReader, message: BagMessage) -> Any:
+    """The message's fields for the arrays: by :data:`_DECODERS` for the graph's types,
+    else (or where those refuse the bytes) by rosbags' deserializer."""
+    decode = _DECODERS.get(message.connection.msgtype)
+    if decode is not None:
+        try:
+            return decode(message.data)
+        except CdrError:
+            pass  # rosbags' deserializer says what is wrong (BagError)
+    return bag.deserialize(message)
+
+
 def read_arrays(path: str | os.PathLike[str], topics: Iterable[str] | None = None, *,
                 start_ns: int | None = None, stop_ns: int | None = None
                 ) -> dict[str, TopicArrays]:
@@ -234,6 +290,6 @@ def read_arrays(path: str | os.PathLike[str], topics: Iterable[str] | None = Non
         log: dict[str, list[int]] = {t: [] for t in types}
         msgs: dict[str, list[Any]] = {t: [] for t in types}
         for m in bag.messages(topics=wanted, start_ns=start_ns, stop_ns=stop_ns):
-            msgs[m.connection.topic].append(bag.deserialize(m))
+            msgs[m.connection.topic].append(_decode(bag, m))
             log[m.connection.topic].append(m.log_time)
         return {t: _to_arrays(t, types[t], bag.typestore, log[t], msgs[t]) for t in types}

@@ -72,12 +72,18 @@ def _doubles(buf: bytes, pos: int, bo: str) -> tuple[int, int, int]:
     return pos, n, end
 
 
-def stamp_ns(buf: bytes) -> int:
-    """The header stamp [ns] of a serialized message whose first field is a Header."""
+def header_stamp(buf: bytes) -> tuple[int, int]:
+    """The header stamp ``(sec, nanosec)`` of a serialized message whose first field is a
+    Header."""
     try:
-        sec, nanosec = struct.unpack_from(_order(buf) + "iI", buf, _ORIGIN)
+        return struct.unpack_from(_order(buf) + "iI", buf, _ORIGIN)
     except struct.error:
         raise CdrError("message too short for a header stamp") from None
+
+
+def stamp_ns(buf: bytes) -> int:
+    """The header stamp [ns] of a serialized message whose first field is a Header."""
+    sec, nanosec = header_stamp(buf)
     return sec * NS_PER_S + nanosec
 
 
