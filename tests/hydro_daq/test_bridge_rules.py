@@ -8,7 +8,6 @@ import re
 import subprocess
 import sys
 import threading
-import time
 from typing import Any
 
 import pytest
@@ -111,28 +110,41 @@ def test_watchdog_trip_message_names_the_sample_and_limits() -> None:
 
 
 def test_a_late_watchdog_step_is_reported_with_what_held_it_up() -> None:
-    """The watchdog thread reports a step that ended ``late_ns`` after it was due (here
-    steps 3, 5 and 7 block, as a lock held elsewhere would), up to ``reports`` times;
-    steps on time, and late ones while nothing is watched, are not reported."""
+    """The watchdog thread reports a step that ended ``late_ns`` after it was due (on a
+    clock of the test's: steps 3, 5 and 7 take 80 ms, as a lock held elsewhere would, and
+    the wait before step 9 ends 60 ms late), up to ``reports`` times; steps on time, and
+    late ones while nothing is watched, are not reported."""
+    now = [0]
     stop, steps, warnings = threading.Event(), [], []
 
     def step() -> int:
         steps.append(len(steps))
         if len(steps) in (3, 5, 7):
-            time.sleep(0.08)  # the hold-up under test, not a synchronisation
+            now[0] += 80 * MS
         if len(steps) == 30:
             stop.set()
         return MS
 
-    run_watchdog(step, stop, warn=warnings.append, late_ns=50 * MS, reports=2)
-    assert len(steps) == 30 and len(warnings) == 2, warnings
-    took = [float(re.search(r"the step took ([0-9.]+) ms", w).group(1)) for w in warnings]
-    assert min(took) >= 80.0, warnings
-    assert "no more of these" in warnings[1] and "no more" not in warnings[0]
-    steps.clear()
-    warnings.clear()
-    stop.clear()
-    run_watchdog(step, stop, warn=warnings.append, watched=lambda: False, late_ns=50 * MS)
+    def wait(seconds: float) -> None:
+        now[0] += round(seconds * 1e9) + (60 * MS if len(steps) == 8 else 0)
+
+    def run(**kw: Any) -> None:
+        now[0] = 0
+        steps.clear()
+        warnings.clear()
+        stop.clear()
+        run_watchdog(step, stop, warn=warnings.append, late_ns=50 * MS, clock=lambda: now[0],
+                     wait=wait, **kw)
+
+    run(reports=5)
+    assert len(steps) == 30
+    assert [(float(m.group(1)), float(m.group(2))) for m in
+            (re.search(r"woke ([0-9.]+) ms late.*took ([0-9.]+) ms", w) for w in warnings)] \
+        == [(0.0, 80.0)] * 3 + [(60.0, 0.0)]
+    run(reports=2)
+    assert len(warnings) == 2 and "no more of these" in warnings[1] \
+        and "no more" not in warnings[0]
+    run(watched=lambda: False)
     assert len(steps) == 30 and warnings == []  # nothing watched: nothing depended on it
 
 

@@ -156,7 +156,8 @@ def realtime_priority(priority: int = 10) -> bool:
 def run_watchdog(step: Callable[[], int], stop: threading.Event, *,
                  warn: Callable[[str], None] | None = None,
                  watched: Callable[[], bool] = lambda: True, late_ns: int = LATE_NS,
-                 reports: int = LATE_REPORTS) -> None:
+                 reports: int = LATE_REPORTS, clock: Callable[[], int] = time.monotonic_ns,
+                 wait: Callable[[float], object] | None = None) -> None:
     """The body of the watchdog thread: SCHED_FIFO if granted (:func:`realtime_priority`),
     then ``step()`` (ask and act; the wait until the next ask [ns]) until ``stop``.
 
@@ -164,14 +165,16 @@ def run_watchdog(step: Callable[[], int], stop: threading.Event, *,
     outputs depended on it) is reported to ``warn``, the first ``reports`` of them: how
     late the thread woke (the machine or the interpreter lock held it) and how long the
     step took (the node's lock held elsewhere), so that a late hold says why in the
-    node's log.
+    node's log. ``clock`` [ns] and ``wait`` [s] (default ``stop.wait``) are the thread's
+    time and sleep.
     """
     realtime_priority()
-    due, late = time.monotonic_ns(), 0
+    sleep = stop.wait if wait is None else wait
+    due, late = clock(), 0
     while not stop.is_set():
-        woke = time.monotonic_ns()
+        woke = clock()
         wait_ns = step()
-        done = time.monotonic_ns()
+        done = clock()
         if warn is not None and done - due > late_ns and late < reports and watched():
             late += 1
             warn(f"watchdog: a step ended {(done - due) / 1e6:.0f} ms after it was due: the "
@@ -179,4 +182,4 @@ def run_watchdog(step: Callable[[], int], stop: threading.Event, *,
                  f"lock), the step took {(done - woke) / 1e6:.1f} ms (the node's lock)"
                  + (" (no more of these are logged)" if late == reports else ""))
         due = done + wait_ns
-        stop.wait(wait_ns * 1e-9)
+        sleep(wait_ns * 1e-9)
