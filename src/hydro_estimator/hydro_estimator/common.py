@@ -126,13 +126,16 @@ class FilterHealth:
             self.covariance_repairs += 1
         self.note(f"covariance {what} at step {self.steps}")
 
-    def count_update(self, used: int, channels: int) -> None:
+    def count_update(self, used: int, channels: int, ok: bool | None = None) -> bool:
         """Count a sample whose update used ``used`` of its ``channels`` measurement
-        channels: none, a skipped update (predict only); some, a partial one."""
+        channels: none, a skipped update (predict only); some, a partial one. Whether the
+        filter's covariance check is due: P not known to be fine (``ok`` not True) or
+        every ``REPAIR_CHECK_EVERY`` steps."""
         if used == 0:
             self.skipped_updates += 1
         elif used < channels:
             self.partial_updates += 1
+        return ok is not True or not self.steps % REPAIR_CHECK_EVERY
 
 
 class Estimate(NamedTuple):

@@ -139,9 +139,7 @@ class PumpKalmanFilter:
             kf.y, kf.S = self._y[:m], self._S[:m, :m]  # as filterpy keeps them
         else:
             m, ok = self._filterpy_step(z), None
-        if m < len(z):  # the calls skipped when there is nothing to do (as the UKF's)
-            self.health.count_update(m, len(z))
-        if ok is not True or not self.health.steps % REPAIR_CHECK_EVERY:
+        if self.health.count_update(m, len(z), ok):
             self._check(ok)
         return self.estimate()
 

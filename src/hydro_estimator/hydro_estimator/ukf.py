@@ -166,10 +166,7 @@ class _ValveFilterBase(UnscentedKalmanFilter):
         if not_run is not None:
             return not_run
         m, finite = self._sample(z, float(spool_command))
-        health = self.health
-        if m < len(z):  # the calls skipped when there is nothing to do: 0.3 us a sample
-            health.count_update(m, len(z))
-        if finite is not True or not health.steps % REPAIR_CHECK_EVERY:
+        if self.health.count_update(m, len(z), finite):
             self._check(finite=finite)
         return self.estimate()
 
