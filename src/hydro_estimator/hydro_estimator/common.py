@@ -8,7 +8,7 @@ the UKF's ``hfunc``).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import NamedTuple, Protocol
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,7 +17,7 @@ from hydro_plant.errors import ParameterError
 from hydro_plant.params import RigParams
 
 __all__ = ["H", "FILTER_BACKENDS", "EstimatorConfig", "Estimate", "FilterHealth",
-           "repair_covariance", "measurement_noise", "initial_state", "start_or_run", "PUMP_Q",
+           "repair_covariance", "measurement_noise", "initial_state", "StateFilter", "PUMP_Q",
            "VALVE_Q"]
 
 Array = NDArray[np.float64]
@@ -162,28 +162,53 @@ def initial_state(z: Array, velocity: float = 0.0) -> Array:
     return np.array([z[0], velocity, z[1], z[2]], dtype=float)
 
 
-class _Filter(Protocol):
+class StateFilter:
+    """The start at rest, the estimate and the covariance repair that the pump drive's KF
+    and the valve drive's UKF share. ``_holder`` is the filterpy filter that holds the
+    state ``x`` (4,) and its covariance ``P`` (4, 4); a subclass sets ``P0``, ``gamma``,
+    ``health`` and ``initialised``."""
+
+    _holder: Any
+    P0: Array
+    gamma: float
     health: FilterHealth
     initialised: bool
 
-    def initialise(self, z: Array, velocity: float = 0.0) -> None: ...
+    def initialise(self, z: Array, velocity: float = 0.0) -> None:
+        """Start at the measurement ``z = [x, p_A, p_B]`` at rest."""
+        self._holder.x = initial_state(z, velocity)
+        self._holder.P = self.P0.copy()
+        self.initialised = True
 
-    def estimate(self) -> Estimate: ...
+    def estimate(self) -> Estimate:
+        """The current estimate."""
+        return Estimate.of_state(self._holder.x, self.gamma)
 
+    def start_or_run(self, z: Array) -> Estimate | None:
+        """Count a step; until the filter has started, the first sample with every channel
+        of ``z`` finite starts it (at rest) and the ones before are skipped. The estimate
+        of a sample the filter does not run (NaN before the start), or ``None``: it runs
+        this one."""
+        health = self.health
+        health.steps += 1
+        if self.initialised:
+            return None
+        if not np.all(np.isfinite(z)):
+            health.skipped_updates += 1
+            return Estimate(x=np.nan, v=np.nan, p_a=np.nan, p_b=np.nan, p_load=np.nan)
+        self.initialise(z)
+        return self.estimate()
 
-def start_or_run(filt: _Filter, z: Array) -> Estimate | None:
-    """Count a step of ``filt``; until it has started, the first sample with every channel
-    of ``z`` finite starts it (at rest) and the ones before are skipped. The estimate of a
-    sample the filter does not run (NaN before the start), or ``None``: it runs this one."""
-    health = filt.health
-    health.steps += 1
-    if filt.initialised:
-        return None
-    if not np.all(np.isfinite(z)):
-        health.skipped_updates += 1
-        return Estimate(x=np.nan, v=np.nan, p_a=np.nan, p_b=np.nan, p_load=np.nan)
-    filt.initialise(z)
-    return filt.estimate()
+    def repair(self) -> None:
+        """Make ``P`` a covariance again (:func:`repair_covariance`); a reset with a state
+        that is not finite either makes the next finite sample start the filter again."""
+        holder = self._holder
+        P, what = repair_covariance(holder.P, self.P0)
+        if what:
+            holder.P = P
+            self.health.count_repair(what)
+            if what == "reset" and not np.all(np.isfinite(holder.x)):
+                self.initialised = False
 
 
 def repair_covariance(P: Array, P0: Array) -> tuple[Array, str]:

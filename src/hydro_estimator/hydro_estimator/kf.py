@@ -35,9 +35,7 @@ from hydro_estimator.common import (
     EstimatorConfig,
     FilterHealth,
     H,
-    initial_state,
-    repair_covariance,
-    start_or_run,
+    StateFilter,
 )
 from hydro_estimator.compiled import kf_step
 from hydro_msgs_py.units import MM_PER_M
@@ -68,7 +66,7 @@ def discrete_pump_model(params: RigParams, dt: float) -> tuple[Array, Array]:
     return F, G
 
 
-class PumpKalmanFilter:
+class PumpKalmanFilter(StateFilter):
     """The pump drive's Kalman filter.
 
     Parameters
@@ -101,7 +99,7 @@ class PumpKalmanFilter:
         kf.R = self.config.R(params)
         self.P0 = np.diag([kf.R[0, 0], 100.0, kf.R[1, 1], kf.R[2, 2]])
         kf.P = self.P0.copy()
-        self.kf = kf
+        self.kf = self._holder = kf
         self.health = FilterHealth()
         self._u = np.array([0.0, 0.0, 1.0])
         self._y, self._S = np.zeros(3), np.zeros((3, 3))  # the compiled update's y, S
@@ -110,12 +108,6 @@ class PumpKalmanFilter:
             kf_step(np.zeros(4), self.P0.copy(), kf.F, kf.B, self._u, kf.H, kf.Q, kf.R,
                     np.zeros(3), self._y, self._S)
         self.initialised = False
-
-    def initialise(self, z: Array, velocity: float = 0.0) -> None:
-        """Start at the measurement ``z = [x, p_A, p_B]`` at rest."""
-        self.kf.x = initial_state(z, velocity)
-        self.kf.P = self.P0.copy()
-        self.initialised = True
 
     def step(self, z: Array, speeds: Array) -> Estimate:
         """One sample: predict with last sample's pump speeds, update with ``z``.
@@ -127,7 +119,7 @@ class PumpKalmanFilter:
         speeds : (2,) array
             Total pump speeds ``[n1, n2]`` [rev/s] held over the last sample.
         """
-        not_run = start_or_run(self, z)
+        not_run = self.start_or_run(z)
         if not_run is not None:
             return not_run
         kf = self.kf
@@ -154,10 +146,6 @@ class PumpKalmanFilter:
             kf.update(z[valid], R=kf.R[np.ix_(valid, valid)], H=kf.H[valid])
         return int(valid.sum())
 
-    def estimate(self) -> Estimate:
-        """The current estimate."""
-        return Estimate.of_state(self.kf.x, self.gamma)
-
     def _check(self, ok: bool | None = None) -> None:
         """Repair P when its diagonal is not finite and positive, or (every
         ``REPAIR_CHECK_EVERY`` steps) when it is not positive definite. ``ok``: that
@@ -167,9 +155,4 @@ class PumpKalmanFilter:
             ok = d.min() > 0.0 and math.isfinite(d.sum())
         if ok and self.health.steps % REPAIR_CHECK_EVERY:
             return
-        P, what = repair_covariance(self.kf.P, self.P0)
-        if what:
-            self.kf.P = P
-            self.health.count_repair(what)
-            if what == "reset" and not np.all(np.isfinite(self.kf.x)):
-                self.initialised = False
+        self.repair()

@@ -42,9 +42,7 @@ from hydro_estimator.common import (
     Estimate,
     EstimatorConfig,
     FilterHealth,
-    initial_state,
-    repair_covariance,
-    start_or_run,
+    StateFilter,
 )
 from hydro_estimator.compiled import (
     inverse,
@@ -108,10 +106,11 @@ def _hx(x: Array) -> Array:
     return x[MEASURED]
 
 
-class _ValveFilterBase(UnscentedKalmanFilter):
+class _ValveFilterBase(StateFilter, UnscentedKalmanFilter):
     """Model, tuning and the per-sample step shared by the batched and per-point UKFs."""
 
     UT: Any = None  # the unscented transform hook (None: filterpy's own)
+    _holder = property(lambda self: self)  # filterpy's UKF holds x and P itself
 
     def __init__(self, params: RigParams, config: EstimatorConfig | None = None, *,
                  points: JulierSigmaPoints | None = None) -> None:
@@ -146,12 +145,6 @@ class _ValveFilterBase(UnscentedKalmanFilter):
         rig_step(row, self._U, self.coeffs, dt, self.substeps, self._one_work)
         return row[0, :DIM_X].copy()
 
-    def initialise(self, z: Array, velocity: float = 0.0) -> None:
-        """Start at the measurement ``z = [x, p_A, p_B]`` at rest."""
-        self.x = initial_state(z, velocity)
-        self.P = self.P0.copy()
-        self.initialised = True
-
     def step(self, z: Array, spool_command: float) -> Estimate:
         """One sample: predict with last sample's spool command [V], update with ``z``.
 
@@ -162,7 +155,7 @@ class _ValveFilterBase(UnscentedKalmanFilter):
         spool_command
             The command held over the last sample [V].
         """
-        not_run = start_or_run(self, z)
+        not_run = self.start_or_run(z)
         if not_run is not None:
             return not_run
         m, finite = self._sample(z, float(spool_command))
@@ -188,10 +181,6 @@ class _ValveFilterBase(UnscentedKalmanFilter):
                         hx=lambda x: x[rows])
         return int(valid.sum()), None
 
-    def estimate(self) -> Estimate:
-        """The current estimate."""
-        return Estimate.of_state(self.x, self.gamma)
-
     def _check(self, *, force: bool = False, finite: bool | None = None) -> None:
         """Repair P when it is not finite or (``force``, or every 100 steps) not PD.
 
@@ -200,17 +189,11 @@ class _ValveFilterBase(UnscentedKalmanFilter):
         this only when there may be something to do.) ``finite``: P's
         finiteness, checked already.
         """
-        P = self.P
         if finite is None:
-            finite = bool(np.all(np.isfinite(P)))
+            finite = bool(np.all(np.isfinite(self.P)))
         if not force and finite and self.health.steps % REPAIR_CHECK_EVERY:
             return
-        P, what = repair_covariance(P, self.P0)
-        if what:
-            self.P = P
-            self.health.count_repair(what)
-            if what == "reset" and not np.all(np.isfinite(self.x)):
-                self.initialised = False
+        self.repair()
 
 
 class ValveUnscentedKalmanFilter(_ValveFilterBase):

@@ -63,6 +63,11 @@ def _range_text(meta: dict[str, Any]) -> str:
     return " and ".join(t for t in (lower, upper) if t) or "any finite number"
 
 
+def _rev_s(rpm_field: str, doc: str) -> property:
+    """A read-only view of the rpm parameter ``rpm_field`` in rev/s."""
+    return property(lambda self: rpm_to_rev_s(getattr(self, rpm_field)), doc=doc)
+
+
 class _Section:
     """Validation shared by all parameter sections (frozen dataclasses)."""
 
@@ -192,10 +197,12 @@ class PumpCircuit(_Section):
                                    "coefficients times 1 + gain |n| / max speed; 0 = none",
                                    ge=0, le=10)
 
-    @property
-    def max_speed_rev_s(self) -> float:
-        """Maximum pump speed [rev/s] (Table 3-2: 3900 rpm = 65 rev/s)."""
-        return rpm_to_rev_s(self.max_speed_rpm)
+    max_speed_rev_s = _rev_s("max_speed_rpm",
+                             "Maximum pump speed [rev/s] (Table 3-2: 3900 rpm = 65 rev/s).")
+    motor_dead_band_rev_s = _rev_s("motor_dead_band_rpm", "Servomotor speed dead band [rev/s].")
+    drive_command_rev_s_per_V = _rev_s("drive_command_rpm_per_V",
+                                       "Servo drive speed command scale [rev/s per V] "
+                                       "(300 rpm/V = 5 rev/s per V).")
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -204,16 +211,6 @@ class PumpCircuit(_Section):
                 f"pump_circuit.motor_natural_frequency_hz = {self.motor_natural_frequency_hz!r} "
                 f"and pump_circuit.motor_time_constant_s = {self.motor_time_constant_s!r} are "
                 f"both set (allowed: one speed loop, first or second order)")
-
-    @property
-    def motor_dead_band_rev_s(self) -> float:
-        """Servomotor speed dead band [rev/s]."""
-        return rpm_to_rev_s(self.motor_dead_band_rpm)
-
-    @property
-    def drive_command_rev_s_per_V(self) -> float:
-        """Servo drive speed command scale [rev/s per V] (300 rpm/V = 5 rev/s per V)."""
-        return rpm_to_rev_s(self.drive_command_rpm_per_V)
 
 
 @dataclass(frozen=True)
@@ -241,10 +238,8 @@ class ValveCircuit(_Section):
     supply_pump_speed_rpm: float = _p(1000.0, "constant speed of each of the two supply pumps "
                                       "(5.3: always excess flow)", ge=0)
 
-    @property
-    def supply_pump_speed_rev_s(self) -> float:
-        """Speed of each of the two supply pumps [rev/s]."""
-        return rpm_to_rev_s(self.supply_pump_speed_rpm)
+    supply_pump_speed_rev_s = _rev_s("supply_pump_speed_rpm",
+                                     "Speed of each of the two supply pumps [rev/s].")
 
 
 @dataclass(frozen=True)
