@@ -108,3 +108,4 @@ def test_hydro_analyze_runs_in_an_interpreter_without_ros(tmp_path: Path,
     html = (tmp_path / "analysis" / "report.html").read_text(encoding="utf-8")
     assert html.lstrip().lower().startswith("<!doctype html")
     assert "step" in html and all(name in html for name in metrics["figures"])
+    assert "Cf. thesis Figure 5-9/5-10." in html  # the pump drive's, from captions.yaml

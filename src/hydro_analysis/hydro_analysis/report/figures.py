@@ -14,13 +14,16 @@ those that span runs (leakage points, compare); each returns :class:`FigureInfo`
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -135,12 +138,21 @@ def _position_traces(ax: Axes, res: RunResult, w: NDArray[np.bool_] | None = Non
 
 
 # --------------------------------------------------------------------------- step
-def _cf_figure(res: RunResult, thesis: tuple[str, str], file: str, title: str,
-               caption: str) -> FigureInfo:
-    """A run figure's :class:`FigureInfo`, its caption closed by the thesis figure it
-    corresponds to (``thesis``: the pump drive's, the valve drive's)."""
-    fig_no = thesis[0] if res.config.mode == "pump" else thesis[1]
-    return FigureInfo(file, title, f"{caption} Cf. thesis Figure {fig_no}.")
+@functools.cache
+def _captions() -> dict[str, Any]:
+    text = resources.files(__package__).joinpath("captions.yaml").read_text(encoding="utf-8")
+    return dict(yaml.safe_load(text))
+
+
+def _run_figure(res: RunResult, fig: Figure, out: Path, prefix: str, key: str,
+                heading: str | None = None) -> FigureInfo:
+    """Save a run figure as ``<prefix><key>.png`` headed by ``heading``; its title and
+    caption from ``captions.yaml``, the caption closed by the thesis figure of the run's
+    drive that it corresponds to."""
+    text, mode = _captions()[key], res.config.mode
+    caption = text.get(f"{mode}_caption", text["caption"])
+    return FigureInfo(_save(fig, out, f"{prefix}{key}.png", heading), text["title"],
+                      f"{caption} Cf. thesis Figure {text['thesis'][mode]}.")
 
 
 # --------------------------------------------------------------------------- step
@@ -180,12 +192,7 @@ def _step_figure(res: RunResult, out: Path, prefix: str) -> FigureInfo:
     ax.set_xlabel("time [s]")
     ax.set_title("Detail: a rising edge (extension) with the 63.2 % level", fontsize=10)
     _legend(ax, loc="lower right")
-    name = _save(fig, out, f"{prefix}step_response.png")
-    return _cf_figure(res, ("5-9/5-10", "5-11/5-12"), name, "Step response",
-                      "Reference (black), measured (blue), filtered (red) and linear-model "
-                      "(magenta, (4.24)/(4.45) driven by the reference) position; below, one "
-                      "rising edge with the 63.2 % level, the design time constant "
-                      "T = 1/(2\u03c0f) and the measured one.")
+    return _run_figure(res, fig, out, prefix, "step_response")
 
 
 # --------------------------------------------------------------------------- sweeps
@@ -225,12 +232,8 @@ def _sweep_position_figure(res: RunResult, out: Path, prefix: str) -> FigureInfo
     rows = _detail_rows(res)
     fig = _detail_figure(rows, lambda ax, w: _position_traces(ax, res, w, truth=w is not None),
                          height=2.9 * len(rows) + 0.6, legend_rows=2, ncol=5)
-    name = _save(fig, out, f"{prefix}position.png",
-                 f"Position response of the {_drive(res)} to the chirp")
-    return _cf_figure(res, ("5-17/5-18", "5-28"), name, "Position response",
-                      "Reference, measured, filtered and linear-model position over the "
-                      "whole chirp, and detail views at low and high frequency (truth in "
-                      "green in simulation).")
+    return _run_figure(res, fig, out, prefix, "position",
+                       f"Position response of the {_drive(res)} to the chirp")
 
 
 def _filter_error_figure(res: RunResult, out: Path, prefix: str) -> FigureInfo:
@@ -249,12 +252,8 @@ def _filter_error_figure(res: RunResult, out: Path, prefix: str) -> FigureInfo:
 
     fig = _detail_figure(rows, draw, height=max(4.2, 2.6 * len(rows) + 0.6), ncol=2)
     rms = res.metrics["filter"]["position_error_m"]["rms"] * MM_PER_M
-    name = _save(fig, out, f"{prefix}filter_error.png",
-                 f"Filter error of the {_drive(res)} (rms {rms:.3f} mm)")
-    return _cf_figure(res, ("5-19", "5-29"), name, "Filter error",
-                      "Error between the measured and the filtered position (4.5.5.1), "
-                      "with detail views; in simulation also the filter's error against "
-                      "the truth.")
+    return _run_figure(res, fig, out, prefix, "filter_error",
+                       f"Filter error of the {_drive(res)} (rms {rms:.3f} mm)")
 
 
 def _pressure_figure(res: RunResult, out: Path, prefix: str) -> FigureInfo:
@@ -274,11 +273,8 @@ def _pressure_figure(res: RunResult, out: Path, prefix: str) -> FigureInfo:
         _headroom(ax, 0.3)
         _legend(ax, ncol=3, loc="upper center")
     axes[1, 0].set_xlabel("time [s]")
-    name = _save(fig, out, f"{prefix}pressures.png",
-                 f"Chamber pressures of the {_drive(res)}")
-    return _cf_figure(res, ("5-20", "5-30"), name, "Chamber pressures",
-                      "Measured (blue), filtered (red) and true (green, simulation) chamber "
-                      "pressures.")
+    return _run_figure(res, fig, out, prefix, "pressures",
+                       f"Chamber pressures of the {_drive(res)}")
 
 
 def _load_pressure_figure(res: RunResult, out: Path, prefix: str) -> FigureInfo:
@@ -304,11 +300,8 @@ def _load_pressure_figure(res: RunResult, out: Path, prefix: str) -> FigureInfo:
         ax.set_ylabel("load pressure [MPa]")
 
     fig = _detail_figure(rows, draw, height=max(4.2, 2.8 * len(rows) + 0.6), ncol=4)
-    name = _save(fig, out, f"{prefix}load_pressure.png",
-                 f"Load pressure \u03b3 p_A \u2212 p_B of the {_drive(res)}")
-    return _cf_figure(res, ("5-22", "5-31"), name, "Load pressure",
-                      "Load pressure \u03b3 p_A \u2212 p_B (3.21): measured, filtered, linear "
-                      "model (dynamic part plus the static m g / A_B) and truth.")
+    return _run_figure(res, fig, out, prefix, "load_pressure",
+                       f"Load pressure \u03b3 p_A \u2212 p_B of the {_drive(res)}")
 
 
 def _command_figure(res: RunResult, out: Path, prefix: str) -> FigureInfo:
@@ -401,13 +394,9 @@ def _closedloop_bode(res: RunResult, out: Path, prefix: str) -> FigureInfo:
     coh.set_ylim(0, 1.05)
     coh.set_ylabel("coherence [-]")
     coh.set_xlabel("frequency [Hz]")
-    name = _save(fig, out, f"{prefix}bode.png",
-                 f"Closed-loop frequency response X/X_ref of the {_drive(res)}, dominant pole "
-                 f"-2\u03c0\u00b7{fr['design_bandwidth_hz']:g} rad/s")
-    return _cf_figure(res, ("5-23/5-24", "5-32"), name, "Closed-loop Bode diagram",
-                      "Magnitude and phase of measured position over reference: FFT ratio "
-                      "of Appendix C (blue dots) and averaged H1 estimate (orange) with its "
-                      "coherence, against the closed loop (4.24)/(4.45) (red).")
+    return _run_figure(res, fig, out, prefix, "bode",
+                       f"Closed-loop frequency response X/X_ref of the {_drive(res)}, "
+                       f"dominant pole -2\u03c0\u00b7{fr['design_bandwidth_hz']:g} rad/s")
 
 
 def _openloop_signal(res: RunResult, out: Path, prefix: str) -> FigureInfo:
@@ -424,11 +413,8 @@ def _openloop_signal(res: RunResult, out: Path, prefix: str) -> FigureInfo:
     axes[1, 0].set_xlabel("time [s]")
     axes[1, 0].set_title("cylinder position", fontsize=10)
     _legend(axes[1, 0], ncol=2)
-    name = _save(fig, out, f"{prefix}openloop_signal.png",
-                 f"Open-loop test of the {_drive(res)}")
-    return _cf_figure(res, ("5-14/5-16", "5-25"), name, "Open-loop test signal and position",
-                      "The drive voltage of the open-loop sweep and the cylinder position it "
-                      "produces.")
+    return _run_figure(res, fig, out, prefix, "openloop_signal",
+                       f"Open-loop test of the {_drive(res)}")
 
 
 def _openloop_bode(res: RunResult, out: Path, prefix: str) -> FigureInfo:
@@ -459,15 +445,10 @@ def _openloop_bode(res: RunResult, out: Path, prefix: str) -> FigureInfo:
     ph.set_xlabel("frequency [Hz]")
     mag.set_xlim(ol["band_hz"][0] / 2, 1000.0)
     slope = ol["low_frequency_slope_db_per_decade"]
-    name = _save(fig, out, f"{prefix}openloop_bode.png",
-                 f"Open-loop frequency response X/U of the {_drive(res)}"
-                 + (f" (low-frequency slope {slope:.1f} dB/dec)" if slope is not None else ""))
-    return _cf_figure(res, ("5-15", "5-26/5-27"), name, "Open-loop Bode diagram",
-                      "Measured position per drive voltage (FFT ratio over the sweep band, "
-                      "H1 estimate) against the model up to its resonance"
-                      + ("" if res.config.mode == "pump" else
-                         ", with the extension and retraction linearisations")
-                      + ".")
+    return _run_figure(res, fig, out, prefix, "openloop_bode",
+                       f"Open-loop frequency response X/U of the {_drive(res)}"
+                       + (f" (low-frequency slope {slope:.1f} dB/dec)"
+                          if slope is not None else ""))
 
 
 # --------------------------------------------------------------------------- energy
