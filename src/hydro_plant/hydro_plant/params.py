@@ -63,6 +63,11 @@ def _range_text(meta: dict[str, Any]) -> str:
     return " and ".join(t for t in (lower, upper) if t) or "any finite number"
 
 
+def _chamber_volume(default: float, chamber: str) -> Any:
+    """A circuit's volume of chamber ``chamber`` and its lines [mm^3] (Table 3-7)."""
+    return _p(default, f"chamber {chamber} + lines at the initial position, Table 3-7", gt=0)
+
+
 def _rev_s(rpm_field: str, doc: str) -> property:
     """A read-only view of the rpm parameter ``rpm_field`` in rev/s."""
     return property(lambda self: rpm_to_rev_s(getattr(self, rpm_field)), doc=doc)
@@ -170,10 +175,8 @@ class PumpCircuit(_Section):
     """Two variable-speed internal gear pumps in closed circuit ("circuit 4"), section 3.2."""
 
     section_name = "pump_circuit"
-    volume_a_mm3: float = _p(172030.0, "chamber A + lines at the initial position, Table 3-7",
-                             gt=0)
-    volume_b_mm3: float = _p(91842.0, "chamber B + lines at the initial position, Table 3-7",
-                             gt=0)
+    volume_a_mm3: float = _chamber_volume(172030.0, "A")
+    volume_b_mm3: float = _chamber_volume(91842.0, "B")
     displacement_mm3_per_rev: float = _p(15600.0, "effective displacement D_P, Table 3-2", gt=0)
     internal_leakage_mm3_per_s_MPa: float = _p(1097.0, "C_i, identified (5.6); see module notes",
                                                ge=0)
@@ -218,10 +221,8 @@ class ValveCircuit(_Section):
     """Zero-lapped servo solenoid valve at constant supply pressure, section 3.3."""
 
     section_name = "valve_circuit"
-    volume_a_mm3: float = _p(154387.0, "chamber A + lines at the initial position, Table 3-7",
-                             gt=0)
-    volume_b_mm3: float = _p(82455.0, "chamber B + lines at the initial position, Table 3-7",
-                             gt=0)
+    volume_a_mm3: float = _chamber_volume(154387.0, "A")
+    volume_b_mm3: float = _chamber_volume(82455.0, "B")
     flow_gain_mm3_per_s_V_sqrtMPa: float = _p(21380.0, "valve flow gain K_v, Eq. (3.65), "
                                               "Table 3-7", gt=0)
     max_command_V: float = _p(10.0, "spool command range +-, Table 3-4", gt=0)

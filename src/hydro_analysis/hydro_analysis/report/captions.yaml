@@ -52,3 +52,67 @@ openloop_bode:
     Measured position per drive voltage (FFT ratio over the sweep band, H1 estimate)
     against the model up to its resonance, with the extension and retraction
     linearisations.
+identified:
+  title: Identified parameters
+  caption: >-
+    Each parameter's estimate of the augmented unscented Kalman filter with its ±2σ
+    band, the value it started from and, in simulation, the truth — a step where the
+    simulated rig changed during the run (beyond the thesis: its 6.3).
+friction_signal:
+  title: Friction test signal
+  thesis: "5-5"
+  caption: >-
+    The slow chirp reference (blue) and the filtered position (red).
+friction_scatter:
+  title: Friction force vs velocity
+  thesis: "5-6"
+  caption: >-
+    Friction force of (5.7) from the measured chamber pressures (averaged every 10
+    samples) against the estimated velocity, and the bin means (red).
+friction_binned:
+  title: Mean friction force vs velocity
+  thesis: "5-7"
+  caption: >-
+    Mean friction of the 40 velocity bins, the straight-line fit of the bins above the
+    threshold (shaded) that gives b, and — in simulation — the same from the true
+    pressures and the rig's parameter.
+friction_inertia:
+  title: Body force due to acceleration
+  thesis: "5-8"
+  caption: >-
+    m ẍ from the derivative of the estimated velocity (Savitzky-Golay).
+leakage_pressures:
+  title: Steady-state chamber pressures
+  thesis: "5-3"
+  caption: >-
+    Measured chamber pressures of each operating point and the settled means the
+    identification uses.
+leakage_position:
+  title: Cylinder position at rest
+  thesis: "5-4"
+  caption: >-
+    Measured position during the hold runs (closed loop, constant reference), smoothed,
+    relative to the reference: the cylinder wanders by micrometres while the pump speeds
+    are averaged (the thesis' open-loop point moved 2 mm in 33 s).
+leakage_speeds:
+  title: Offset speeds and the identified leakage model
+  caption: >-
+    The total pump speeds that hold the cylinder at rest at each pressure sum, and the
+    offset speeds (3.32)/(3.36) that the identified coefficients predict (5.1.1).
+compare_step:
+  title: Step response, both drives
+  caption: >-
+    Measured position of the pump and the valve drive for the same square-wave reference
+    and design (Tables 5-1/5-3, Figures 5-9/5-11); right, a rising edge with the linear
+    model.
+compare_bode:
+  title: Bode diagram, both drives
+  caption: >-
+    Closed-loop magnitude and phase of both drives from the same chirp and design
+    (Tables 5-5/5-6; Figures 5-23/5-24 and 5-32).
+compare_energy:
+  title: Energy, both drives
+  caption: >-
+    Net pump energy (motoring counted negative) against the valve drive's supply input
+    with its relief and metering losses, the useful energy and the efficiencies, next to
+    the theoretical maximum of a constant-pressure valve circuit, 38.5 % (2.10).

@@ -144,15 +144,24 @@ def _captions() -> dict[str, Any]:
     return dict(yaml.safe_load(text))
 
 
+def _captioned(fig: Figure, out: Path, key: str, heading: str | None = None, *,
+               prefix: str = "", mode: str | None = None) -> FigureInfo:
+    """Save a figure as ``<prefix><key>.png`` headed by ``heading``; its title and caption
+    from ``captions.yaml``, the caption closed by the thesis figure it corresponds to (of
+    the run's drive ``mode`` where the two drives' differ)."""
+    text = _captions()[key]
+    caption, thesis = text.get(f"{mode}_caption", text["caption"]), text.get("thesis")
+    if isinstance(thesis, dict):
+        thesis = thesis[mode]
+    if thesis:
+        caption = f"{caption} Cf. thesis Figure {thesis}."
+    return FigureInfo(_save(fig, out, f"{prefix}{key}.png", heading), text["title"], caption)
+
+
 def _run_figure(res: RunResult, fig: Figure, out: Path, prefix: str, key: str,
                 heading: str | None = None) -> FigureInfo:
-    """Save a run figure as ``<prefix><key>.png`` headed by ``heading``; its title and
-    caption from ``captions.yaml``, the caption closed by the thesis figure of the run's
-    drive that it corresponds to."""
-    text, mode = _captions()[key], res.config.mode
-    caption = text.get(f"{mode}_caption", text["caption"])
-    return FigureInfo(_save(fig, out, f"{prefix}{key}.png", heading), text["title"],
-                      f"{caption} Cf. thesis Figure {text['thesis'][mode]}.")
+    """:func:`_captioned` for a figure of the run ``res``."""
+    return _captioned(fig, out, key, heading, prefix=prefix, mode=res.config.mode)
 
 
 # --------------------------------------------------------------------------- step
@@ -514,12 +523,9 @@ def _friction_figures(res: RunResult, out: Path, prefix: str) -> list[FigureInfo
     _headroom(ax, 0.2)
     _legend(ax, ncol=2, loc="upper center")
     kp = res.config.law.proportional_gain
-    infos.append(FigureInfo(_save(fig, out, f"{prefix}friction_signal.png",
-                                  f"Friction test signal and response (proportional controller "
-                                  f"K_p = {kp:g})"),
-                            "Friction test signal",
-                            "The slow chirp reference (blue) and the filtered position "
-                            "(red). Cf. thesis Figure 5-5."))
+    infos.append(_captioned(fig, out, "friction_signal",
+                            f"Friction test signal and response (proportional controller "
+                            f"K_p = {kp:g})", prefix=prefix))
     fig, axes = _figure(1, 1, height=5.2)
     ax = axes[0, 0]
     ax.plot(head.velocity_mm_per_s, head.friction_N, ".", color=MEAS, ms=1.5, alpha=0.5,
@@ -530,12 +536,9 @@ def _friction_figures(res: RunResult, out: Path, prefix: str) -> list[FigureInfo
     ax.set_xlabel("velocity [mm/s]")
     ax.set_ylabel("friction force [N]")
     _legend(ax, loc="upper left")
-    infos.append(FigureInfo(_save(fig, out, f"{prefix}friction_scatter.png",
-                                  "Friction force against cylinder velocity (measured pressures)"),
-                            "Friction force vs velocity",
-                            "Friction force of (5.7) from the measured chamber pressures "
-                            "(averaged every 10 samples) against the estimated velocity, and "
-                            "the bin means (red). Cf. thesis Figure 5-6."))
+    infos.append(_captioned(fig, out, "friction_scatter",
+                            "Friction force against cylinder velocity (measured pressures)",
+                            prefix=prefix))
     fig, axes = _figure(1, 1, height=5.2)
     ax = axes[0, 0]
     v = head.bin_velocity_mm_per_s
@@ -561,27 +564,19 @@ def _friction_figures(res: RunResult, out: Path, prefix: str) -> list[FigureInfo
     ax.set_ylabel("mean friction force [N]")
     _legend(ax, loc="upper left")
     res_mpa = m["pressure_resolution_MPa"]
-    infos.append(FigureInfo(_save(fig, out, f"{prefix}friction_binned.png",
-                                  f"Mean friction force vs velocity (pressure resolution "
-                                  f"{res_mpa:g} MPa = {m['force_quantum_N']['chamber_a']:.0f} N "
-                                  f"on A_A)"),
-                            "Mean friction force vs velocity",
-                            "Mean friction of the 40 velocity bins, the straight-line fit of "
-                            "the bins above the threshold (shaded) that gives b, and — in "
-                            "simulation — the same from the true pressures and the rig's "
-                            "parameter. Cf. thesis Figure 5-7."))
+    infos.append(_captioned(fig, out, "friction_binned",
+                            f"Mean friction force vs velocity (pressure resolution "
+                            f"{res_mpa:g} MPa = {m['force_quantum_N']['chamber_a']:.0f} N "
+                            f"on A_A)", prefix=prefix))
     fig, axes = _figure(1, 1, height=4.0)
     ax = axes[0, 0]
     tb = np.arange(head.inertial_N.size) * (10.0 / 1000.0)
     ax.plot(tb, head.inertial_N, color=MEAS, lw=0.7)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("body force m \u1e8d [N]")
-    infos.append(FigureInfo(_save(fig, out, f"{prefix}friction_inertia.png",
-                                  f"Body force due to acceleration (max "
-                                  f"{m['inertial_max_N']:.1f} N)"),
-                            "Body force due to acceleration",
-                            "m \u1e8d from the derivative of the estimated velocity "
-                            "(Savitzky-Golay). Cf. thesis Figure 5-8."))
+    infos.append(_captioned(fig, out, "friction_inertia",
+                            f"Body force due to acceleration (max "
+                            f"{m['inertial_max_N']:.1f} N)", prefix=prefix))
     return infos
 
 
@@ -603,13 +598,9 @@ def _identify_figure(res: RunResult, out: Path, prefix: str) -> FigureInfo:
         ax.set_ylabel(f"{name} [{m[name]['unit']}]", fontsize=8)
         _legend(ax, loc="upper right")
     axes[-1, 0].set_xlabel("time [s]")
-    return FigureInfo(_save(fig, out, f"{prefix}identified.png",
-                            f"Online identification ({DRIVE[res.config.mode]}): estimates with "
-                            f"\u00b12\u03c3 bands"), "Identified parameters",
-                      "Each parameter's estimate of the augmented unscented Kalman filter "
-                      "with its \u00b12\u03c3 band, the value it started from and, in "
-                      "simulation, the truth — a step where the simulated rig changed "
-                      "during the run (beyond the thesis: its 6.3).")
+    return _captioned(fig, out, "identified",
+                      f"Online identification ({DRIVE[res.config.mode]}): estimates with "
+                      f"\u00b12\u03c3 bands", prefix=prefix)
 
 
 # --------------------------------------------------------------------------- per run
@@ -662,12 +653,9 @@ def _leakage_figures(results: list[RunResult], summary: dict[str, Any],
                      f"{h['n1_rps']:.3f} rev/s, n2 = {h['n2_rps']:.3f} rev/s", fontsize=9)
         _legend(ax, ncol=2, loc="center right")
     axes[-1, 0].set_xlabel("time [s]")
-    infos.append(FigureInfo(_save(fig, out, "leakage_pressures.png",
-                                  "Steady-state chamber pressures with the cylinder held at rest "
-                                  "(dashed: the means used)"),
-                            "Steady-state chamber pressures",
-                            "Measured chamber pressures of each operating point and the "
-                            "settled means the identification uses. Cf. thesis Figure 5-3."))
+    infos.append(_captioned(fig, out, "leakage_pressures",
+                            "Steady-state chamber pressures with the cylinder held at rest "
+                            "(dashed: the means used)"))
     fig, axes = _figure(1, 1, height=4.4)
     ax = axes[0, 0]
     for r in holds:
@@ -683,15 +671,9 @@ def _leakage_figures(results: list[RunResult], summary: dict[str, Any],
     ax.set_ylabel("position \u2212 reference [\u00b5m]")
     _headroom(ax, 0.25)
     _legend(ax, ncol=len(holds), title="pressure sum", title_fontsize=8, loc="upper center")
-    infos.append(FigureInfo(_save(fig, out, "leakage_position.png",
-                                  "Cylinder held at rest: measured position (5 Hz zero-phase "
-                                  "low-pass) minus the reference"),
-                            "Cylinder position at rest",
-                            "Measured position during the hold runs (closed loop, constant "
-                            "reference), smoothed, relative to the reference: the cylinder "
-                            "wanders by micrometres while the pump speeds are averaged (the "
-                            "thesis' open-loop point moved 2 mm in 33 s). Cf. thesis Figure "
-                            "5-4."))
+    infos.append(_captioned(fig, out, "leakage_position",
+                            "Cylinder held at rest: measured position (5 Hz zero-phase "
+                            "low-pass) minus the reference"))
     fig, axes = _figure(1, 1, height=4.6)
     ax = axes[0, 0]
     params = holds[0].config.params
@@ -713,14 +695,10 @@ def _leakage_figures(results: list[RunResult], summary: dict[str, Any],
     ax.set_xlabel("chamber pressure sum [MPa]")
     ax.set_ylabel("pump speed [rev/s]")
     _legend(ax, loc="center left")
-    infos.append(FigureInfo(_save(fig, out, "leakage_speeds.png",
-                                  f"Offset speeds against pressure sum: C_i = "
-                                  f"{summary['c_i']:.0f}, C_e = {summary['c_e']:.0f} "
-                                  f"mm\u00b3/(s MPa)"),
-                            "Offset speeds and the identified leakage model",
-                            "The total pump speeds that hold the cylinder at rest at each "
-                            "pressure sum, and the offset speeds (3.32)/(3.36) that the "
-                            "identified coefficients predict (5.1.1)."))
+    infos.append(_captioned(fig, out, "leakage_speeds",
+                            f"Offset speeds against pressure sum: C_i = "
+                            f"{summary['c_i']:.0f}, C_e = {summary['c_e']:.0f} "
+                            f"mm\u00b3/(s MPa)"))
     return infos
 
 
@@ -757,13 +735,9 @@ def _compare_figures(results: list[RunResult], summary: dict[str, Any],
     axes[0, 1].set_ylabel("position [mm]")
     _legend(axes[0, 1], loc="lower right")
     axes[0, 0].set_ylabel("position [mm]")
-    infos.append(FigureInfo(_save(fig, out, "compare_step.png",
-                                  "The same step on both drives (measured position, zero-phase "
-                                  "smoothed)"),
-                            "Step response, both drives",
-                            "Measured position of the pump and the valve drive for the same "
-                            "square-wave reference and design (Tables 5-1/5-3, Figures 5-9/"
-                            "5-11); right, a rising edge with the linear model."))
+    infos.append(_captioned(fig, out, "compare_step",
+                            "The same step on both drives (measured position, zero-phase "
+                            "smoothed)"))
     fig, axes = _bode_axes(2)
     for mode in ("pump", "valve"):
         r = runs[(mode, "closedloop")]
@@ -787,12 +761,9 @@ def _compare_figures(results: list[RunResult], summary: dict[str, Any],
     axes[1, 0].set_ylabel("phase [deg]")
     axes[1, 0].set_xlabel("frequency [Hz]")
     _legend(axes[0, 0], loc="lower left")
-    infos.append(FigureInfo(_save(fig, out, "compare_bode.png",
-                                  "Closed-loop frequency response of both drives (FFT ratio, "
-                                  "Appendix C)"),
-                            "Bode diagram, both drives",
-                            "Closed-loop magnitude and phase of both drives from the same "
-                            "chirp and design (Tables 5-5/5-6; Figures 5-23/5-24 and 5-32)."))
+    infos.append(_captioned(fig, out, "compare_bode",
+                            "Closed-loop frequency response of both drives (FFT ratio, "
+                            "Appendix C)"))
     fig, axes = _figure(1, 2, height=4.8, width=11.5)
     ax, eff = axes[0, 0], axes[0, 1]
     p, v = summary["pump"]["energy"], summary["valve"]["energy"]
@@ -820,15 +791,10 @@ def _compare_figures(results: list[RunResult], summary: dict[str, Any],
     eff.set_ylabel("useful / input energy [%]")
     eff.set_ylim(0, max(fractions) * 1.2)
     ratio = summary.get("valve_to_pump_energy_ratio")
-    infos.append(FigureInfo(_save(fig, out, "compare_energy.png",
-                                  "Energy of the same closed-loop task"
-                                  + (f": the valve drive takes {ratio:.0f} times the pump "
-                                     f"drive's input" if ratio else "")),
-                            "Energy, both drives",
-                            "Net pump energy (motoring counted negative) against the valve "
-                            "drive's supply input with its relief and metering losses, the "
-                            "useful energy and the efficiencies, next to the theoretical "
-                            "maximum of a constant-pressure valve circuit, 38.5 % (2.10)."))
+    infos.append(_captioned(fig, out, "compare_energy",
+                            "Energy of the same closed-loop task"
+                            + (f": the valve drive takes {ratio:.0f} times the pump "
+                            f"drive's input" if ratio else "")))
     return infos
 
 
