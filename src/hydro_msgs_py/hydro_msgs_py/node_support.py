@@ -42,6 +42,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from hydro_msgs_py import intra_process
+from hydro_msgs_py.endpoints import gone_local_processes, live_process_ids
 from hydro_msgs_py.errors import HydroError, ParameterError
 from hydro_msgs_py.topics import CLOCK
 
@@ -424,19 +425,37 @@ def write_stats_file(path: str, stats: dict[str, Any]) -> None:
 
 def _flush(node: Any, timeout_s: float) -> None:
     """Wait (bounded) until every reliable publisher's samples are acknowledged, so a
-    recorder still receives the last samples of a node that exits."""
+    recorder still receives the last samples of a node that exits; not for a topic one of
+    whose readers is in a process of this host that is gone (killed: it never
+    acknowledges, and stays matched until its lease runs out)."""
     deadline = time.monotonic() + timeout_s
     for pub in list(getattr(node, "publishers", [])):
         left = deadline - time.monotonic()
         if left <= 0:
             return
         try:
+            gone = _gone_readers(node, pub.topic_name)
+            if gone:
+                node.get_logger().info(f"exit: {pub.topic_name}: not waiting for "
+                                       f"acknowledgements, the process of a reader is gone "
+                                       f"(pid {', '.join(map(str, gone))} modulo 65536)")
+                continue
             acked = pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
         except Exception:  # noqa: BLE001 - the context may already be gone
             return
         if not acked:  # a subscriber (a recorder) may miss this topic's last samples
             node.get_logger().warning(f"exit: {pub.topic_name}: not every sample was "
                                       f"acknowledged within {timeout_s:g} s")
+
+
+def _gone_readers(node: Any, topic: str) -> list[int]:
+    """:func:`~hydro_msgs_py.endpoints.gone_local_processes` of ``topic``'s readers."""
+    own = [i.endpoint_gid for i in node.get_publishers_info_by_topic(topic)
+           if i.node_name == node.get_name() and i.node_namespace == node.get_namespace()]
+    if not own:
+        return []
+    readers = [i.endpoint_gid for i in node.get_subscriptions_info_by_topic(topic)]
+    return gone_local_processes(readers, own[0], live_process_ids())
 
 
 def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, *,
