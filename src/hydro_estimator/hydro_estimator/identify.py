@@ -124,6 +124,11 @@ def truth_history(params: RigParams, mode: str, changes: tuple[ParameterChange, 
 
 
 RANDOM_WALK = {"pump": 3e-5, "valve": 1e-4}  # default random_walk_std (IdentifierConfig)
+# default q_state (IdentifierConfig): the plain filters' (4.115) / (4.117), but the pump
+# drive's position noise a hundredth of (4.115)'s. x' = x_dot is kinematics, not a model
+# with errors; (4.115)'s 2.36e-5 mm^2 per sample is a white velocity of 5 mm/s, which
+# hides the creep of the held piston (0.015 mm/s for 5 % of C_e) that tells C_e from C_i
+Q_STATE = {"pump": (PUMP_Q[0] * 1e-2, *PUMP_Q[1:]), "valve": VALVE_Q}
 _FAST = ("c_i", "c_e")  # what a detected change re-inflates to reset_std (IdentifierConfig)
 
 _KEYS = {"c_i": (("pump_circuit", "internal_leakage_mm3_per_s_MPa"),),
@@ -203,10 +208,17 @@ class IdentifierConfig:
         Time after the start and after a detected change during which the detector
         does not fire [s] (the re-learning transient has biased innovations itself).
     q_state : tuple of 4 floats, optional
-        Diagonal of the state part of Q [mm^2, (mm/s)^2, MPa^2, MPa^2]; default the plain
-        filters' (4.115) (pump) / (4.117) (valve), so that the state estimate is theirs
-        once the parameters are (10 times that made the position estimate's error twice
-        the plain filter's and the leakage worse).
+        Diagonal of the state part of Q [mm^2, (mm/s)^2, MPa^2, MPa^2]; default
+        (``Q_STATE``) the plain filters' (4.115) (pump) / (4.117) (valve), so that the
+        state estimate is theirs once the parameters are (10 times that made the
+        position estimate's error twice the plain filter's and the leakage worse) —
+        except the pump drive's position entry, a hundredth of (4.115)'s (2.36e-7 mm^2):
+        ``x' = x_dot`` is exact, and (4.115)'s 2.36e-5 mm^2 per 1 ms sample lets the
+        position wander like a white velocity of 5 mm/s. In a hold the flow balance of
+        chamber A (``C_i (2 p_A - p_B) + 2 C_e p_A``, mostly C_e at gamma = 1.96) shows as
+        the piston's creep, 0.015 mm/s for 5 % of C_e, which that noise hides; with it
+        the filter knew only the pressure level's combination of C_i and C_e
+        (correlation -0.99) and C_e came from the transients, slowly.
     dt : float
         Sample time [s].
     substeps : int
@@ -307,7 +319,7 @@ class ParameterIdentifier(UnscentedKalmanFilter):
                               + s.position_resolution_mm ** 2 / 12.0, 1e-12),
                           max(s.pressure_a_noise_variance_MPa2 + quantum, 1e-12),
                           max(s.pressure_b_noise_variance_MPa2 + quantum, 1e-12)])
-        q_state = config.q_state or (PUMP_Q if mode == "pump" else VALVE_Q)
+        q_state = config.q_state or Q_STATE.get(mode, VALVE_Q)
         self.random_walk_std = config.random_walk_std or RANDOM_WALK[mode]
         self.Q = np.diag([*q_state, *[self.random_walk_std ** 2 + config.boost_std ** 2] * m])
         self.P0 = np.diag([self.R[0, 0], 100.0, self.R[1, 1], self.R[2, 2],
