@@ -75,6 +75,30 @@ def test_the_detector_counts_exact_repeats_only() -> None:
     assert det.check({"position": math.nan}) == [] and det.repeats["position"] == 0
 
 
+def test_one_sample_judged_again_is_not_counted_again() -> None:
+    det = StuckDetector({"position": 3})
+    det.check({"position": 1.0}, 0)
+    for _ in range(10):  # a lockstep bridge judging stale commands at its pending sample
+        assert det.check({"position": 1.0}, MS) == []
+    assert det.repeats["position"] == 2
+    (message,) = det.check({"position": 1.0}, 2 * MS)
+    assert "3 times in a row" in message
+    assert det.check({"position": 1.0}, 2 * MS) == [message]  # still stuck, not 4 times
+
+
+def test_the_supervisor_counts_a_sample_stepped_again_once() -> None:
+    sup = Supervisor(_config(stuck_repeats={"position": 4}))
+    rng = np.random.default_rng(1)
+    for k in range(20):
+        sup.step(k * MS, volts={**VOLTS, "position": 5.0 + 0.01 * rng.standard_normal()},
+                 units=UNITS)
+    sup.arm(20 * MS)
+    for k in range(21, 24):  # three equal readings, each judged five times: no trip
+        states = {sup.step(k * MS, volts=VOLTS, units=UNITS).state for _ in range(5)}
+        assert states == {State.ARMED}
+    assert sup.step(24 * MS, volts=VOLTS, units=UNITS).state == State.TRIPPED
+
+
 def test_a_stuck_input_trips_sensor_stuck_after_its_repeats_and_refuses_arming() -> None:
     sup = Supervisor(_config(stuck_repeats={"position": 4}))
     rng = np.random.default_rng(1)

@@ -491,7 +491,7 @@ class Supervisor:
             faults.append((Reason.CLOCK, f"time went backwards: now = {now_ns} ns < previous "
                                          f"{self._last_now} ns"))
         self._last_now = now_ns if self._last_now is None else max(now_ns, self._last_now)
-        faults.extend(self._check_measurements(volts, units))
+        faults.extend(self._check_measurements(volts, units, now_ns))
 
         bad: tuple[Reason, str] | None = None
         if command is not None:
@@ -549,8 +549,8 @@ class Supervisor:
             raise SafetyError("the supervisor is not configured (call configure() first)")
         return self.config
 
-    def _check_measurements(self, volts: Mapping[str, float],
-                            units: Mapping[str, float]) -> list[tuple[Reason, str]]:
+    def _check_measurements(self, volts: Mapping[str, float], units: Mapping[str, float],
+                            now_ns: int) -> list[tuple[Reason, str]]:
         cfg = self._config()
         out: list[tuple[Reason, str]] = []
         for name, threshold in cfg.wire_break_V.items():
@@ -582,7 +582,7 @@ class Supervisor:
                     f"reading jumps back")
             if self._position_lost:
                 out.append((Reason.WIRE_BREAK, self._position_lost))
-        out.extend((Reason.SENSOR_STUCK, m) for m in self._stuck.check(volts))
+        out.extend((Reason.SENSOR_STUCK, m) for m in self._stuck.check(volts, now_ns))
         return out
 
     def _check_command(self, now_ns: int, command: Any) -> tuple[Reason, str] | None:

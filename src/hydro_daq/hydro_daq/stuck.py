@@ -100,14 +100,20 @@ class StuckDetector:
         self.span = dict(span_V or {})
         self.repeats: dict[str, int] = {}
         self._last: dict[str, float] = {}
+        self._sample_ns: int | None = None
 
     def reset(self) -> None:
         """Forget the readings."""
         self.repeats.clear()
         self._last.clear()
+        self._sample_ns = None
 
-    def check(self, volts: Mapping[str, float]) -> list[str]:
-        """Take one sample's volts; a message per input that is stuck now."""
+    def check(self, volts: Mapping[str, float], sample_ns: int | None = None) -> list[str]:
+        """Take one sample's volts; a message per input that is stuck now. ``sample_ns``:
+        the sample's time [ns]; the same sample judged again (a lockstep bridge judges
+        each stale or future command at its pending sample) is not counted again."""
+        again = sample_ns is not None and sample_ns == self._sample_ns
+        self._sample_ns = sample_ns
         out = []
         for name, limit in self.limits.items():
             v = volts.get(name)
@@ -116,9 +122,10 @@ class StuckDetector:
                 self._last.pop(name, None)
                 self.repeats[name] = 0
                 continue
-            same = self._last.get(name) == v
-            self.repeats[name] = self.repeats.get(name, 0) + 1 if same else 1
-            self._last[name] = v
+            if not again:
+                same = self._last.get(name) == v
+                self.repeats[name] = self.repeats.get(name, 0) + 1 if same else 1
+                self._last[name] = v
             if self.repeats[name] >= limit:
                 out.append(f"input {name} read {v:.4f} V {self.repeats[name]} times in a row "
                            f"(a live channel of its noise: at most {limit - 1}): the sensor "
