@@ -61,6 +61,10 @@ def test_starting_values_are_the_thesis_values_and_nothing_else_changes() -> Non
 def test_configuration_out_of_range_is_refused() -> None:
     with pytest.raises(ParameterError, match="random_walk_std"):
         IdentifierConfig(random_walk_std=0.0)
+    with pytest.raises(ParameterError, match="supply_q"):
+        IdentifierConfig(supply_q=0.0)
+    with pytest.raises(ParameterError, match="supply_dynamic"):
+        IdentifierConfig(supply_dynamic=1)  # type: ignore[arg-type]
 
 
 def test_pump_drive_parameters_are_tracked_from_the_thesis_values() -> None:
@@ -87,6 +91,26 @@ def test_valve_drive_parameters_are_tracked_from_the_thesis_values() -> None:
     assert final["k_v"] == pytest.approx(truth["k_v"], rel=0.05)
     assert final["b"] == pytest.approx(truth["b"], rel=0.10)
     assert rec.detected == ()  # the change detector watches the pump drive only
+
+
+def test_the_valve_filter_models_the_supply_pressure_and_its_innovations_are_white() -> None:
+    """The rig's supply sags while the piston moves; with p_s a state the change
+    detector's statistic (the innovations' 0.5 s mean, whitened) is about chi-square(3)
+    on the valve drive too, and held constant (supply_dynamic false) it is not."""
+    _, z, u = _run("valve", duration=4.0)
+    medians = {}
+    for dynamic in (True, False):
+        ident = ParameterIdentifier(starting_params(RIG, "valve"), "valve",
+                                    IdentifierConfig(supply_dynamic=dynamic))
+        assert ident.dim_state == (5 if dynamic else 4)
+        statistic = np.zeros(len(z))
+        u_prev = 0.0
+        for k in range(len(z)):
+            ident.step(z[k], u_prev)
+            u_prev = u[k]
+            statistic[k] = ident.detector_statistic
+        medians[dynamic] = np.median(statistic[1000:])
+    assert medians[True] < 5.0 < medians[False]  # measured: 1.4 and 53.5
 
 
 def test_a_sample_without_measurements_only_predicts() -> None:
@@ -188,11 +212,15 @@ def test_the_compiled_sigma_propagation_is_the_model_with_each_points_parameters
         mode: str) -> None:
     """f[] of the augmented filter, against its definition in plain Python: each sigma
     point's state through rig_step with the model's coefficients, the identified ones
-    ``initial * exp(theta)`` (C_e in both chamber slots), its parameters unchanged."""
-    from hydro_estimator.identify import _FIELDS, DIM_STATE
+    ``initial * exp(theta)`` (C_e in both chamber slots), its parameters unchanged; the
+    valve drive's supply pressure a state (the point's own p_s, the supply pumps at
+    their speed)."""
+    from hydro_estimator.identify import _FIELDS
     from hydro_plant.model import make_workspace, rig_step
 
     ident = ParameterIdentifier(WORN, mode)
+    DIM_STATE = ident.dim_state
+    assert DIM_STATE == (4 if mode == "pump" else 5)
     rng = np.random.default_rng(4)
     ident.initialise(np.array([50.0, 4.0, 7.9]) if mode == "pump" else np.array([50.0, 1, 1.9]))
     ident.P[DIM_STATE:, DIM_STATE:] *= 0.5
@@ -212,8 +240,7 @@ def test_the_compiled_sigma_propagation_is_the_model_with_each_points_parameters
             U[:] = u
             row[0, 5:] = U
         else:
-            U[0] = u
-            row[0, 4] = ident.coeffs.supply_pressure
+            U[:] = (u, ident.coeffs.supply_speed)
             row[0, 5] = u
         rig_step(row, U, c, 1e-3, ident.config.substeps, make_workspace(1))
         assert_allclose(ident.sigmas_f[i, :DIM_STATE], row[0, :DIM_STATE], rtol=1e-13,

@@ -23,7 +23,8 @@ large random walk throughout (:class:`IdentifierConfig`). Identified parameters:
 
 The process model is :mod:`hydro_plant.model`'s (one physics): pump flows (3.15)-(3.17)
 into the moving chamber volumes (3.18)-(3.19) and the load (3.23); the orifices (3.66)
-for the valve drive with the supply held at ``supply_pressure`` — with each sigma point's
+for the valve drive fed by the supply line, whose pressure ``p_s`` is a fifth state
+(``supply_dynamic``; held at ``supply_pressure`` without it) — with each sigma point's
 own parameters, integrated by classical RK4 (``substeps`` per sample, as
 :mod:`hydro_estimator.ukf`), the inputs held over the sample (pump speeds [rev/s] or
 the spool command [V]). Sigma points: filterpy's Julier points with kappa = 0 (4.98)-
@@ -224,7 +225,24 @@ class IdentifierConfig:
     substeps : int
         RK4 sub-steps per sample of the process model.
     supply_pressure : float
-        Valve drive: the model's supply pressure [MPa].
+        Valve drive: the model's supply pressure [MPa] (with ``supply_dynamic`` the
+        supply pressure state's starting value).
+    supply_dynamic : bool
+        Valve drive: the supply pressure ``p_s`` a state of the filter, integrated with
+        the model's supply (:func:`hydro_plant.model.supply_flows`: the two pumps at
+        ``valve_circuit.supply_pump_speed_rpm``, the relief valve at
+        ``relief_pressure_MPa``, the line volume ``supply_volume_mm3``, all from the
+        rig's parameters; not measured: the orifice flows it feeds tell it) instead of
+        held at ``supply_pressure``. The rig's supply sags by up to 0.4 MPa while the
+        piston moves (8.3 MPa at rest, 7.9 MPa in the square wave's moves); held
+        constant, the misfit shows as slowly varying innovations (the change detector's
+        statistic at a median of 21-23 where chi-square(3) has 2.4, peaks 110-140), and
+        the filter, taking them for white, was overconfident: on a rig with C_i 900,
+        C_e 100, b 3.2, E 1150, K_v 24500, E +1.7 % with std 0.54 %, the truth outside 3
+        std. With the state: median 1.8-2.0 (peaks 21-25), every 100 s valve final of
+        the three rigs within 1 %. (False: the old model, ``dim_state`` 4.)
+    supply_q : float
+        Its process noise [MPa^2 per sample] (the pressures' of (4.117)).
     """
 
     initial_std: float = 0.3
@@ -240,6 +258,8 @@ class IdentifierConfig:
     dt: float = 1e-3
     substeps: int = 4
     supply_pressure: float = 8.3
+    supply_dynamic: bool = True
+    supply_q: float = 5.77e-12
 
     def __post_init__(self) -> None:
         if self.random_walk_std is not None and not (
@@ -248,7 +268,7 @@ class IdentifierConfig:
             raise ParameterError(f"identify random_walk_std = {self.random_walk_std!r} is out "
                                  f"of range (allowed: > 0)")
         for name in ("initial_std", "boost_time_s", "detector_window_s",
-                     "reset_std", "reset_std_slow", "dt", "supply_pressure"):
+                     "reset_std", "reset_std_slow", "dt", "supply_pressure", "supply_q"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ParameterError(f"identify {name} = {value!r} is out of range "
@@ -263,6 +283,9 @@ class IdentifierConfig:
             if q.shape != (DIM_STATE,) or not np.all(np.isfinite(q)) or np.any(q <= 0):
                 raise ParameterError(f"identify q_state = {list(self.q_state)!r} is not allowed "
                                      f"(allowed: 4 positive finite numbers)")
+        if not isinstance(self.supply_dynamic, bool):
+            raise ParameterError(f"identify supply_dynamic = {self.supply_dynamic!r} is not "
+                                 f"allowed (allowed: true, false)")
         if not (isinstance(self.substeps, int) and 1 <= self.substeps <= 100):
             raise ParameterError(f"identify substeps = {self.substeps!r} is out of range "
                                  f"(allowed: integer 1 to 100)")
@@ -283,10 +306,13 @@ class ParameterIdentifier(UnscentedKalmanFilter):
 
     Attributes
     ----------
-    x : (4 + m,) ndarray
-        ``[x mm, x_dot mm/s, p_A MPa, p_B MPa, theta_1 .. theta_m]``.
-    P : (4 + m, 4 + m) ndarray
+    x : (dim_state + m,) ndarray
+        ``[x mm, x_dot mm/s, p_A MPa, p_B MPa, theta_1 .. theta_m]``; the valve drive
+        with ``supply_dynamic``: ``[.., p_B, p_s MPa, theta_1 ..]``.
+    P : (dim_state + m, dim_state + m) ndarray
         Its covariance.
+    dim_state : int
+        The physical states ahead of the parameters (4, or 5 with the supply pressure).
     names : tuple of str
         The identified parameters (``PARAMETERS[mode]``).
     initial : (m,) ndarray
@@ -300,7 +326,9 @@ class ParameterIdentifier(UnscentedKalmanFilter):
         self.names = PARAMETERS.get(mode, ())
         self.initial = np.array(list(parameter_values(params, mode).values()))
         m = len(self.names)
-        n = DIM_STATE + m
+        dynamic = mode == "valve" and config.supply_dynamic
+        self.dim_state = DIM_STATE + 1 if dynamic else DIM_STATE  # + p_s: the valve's supply
+        n = self.dim_state + m
         s = params.sensors
         self.resolution = s.pressure_resolution_MPa
         self.noise_std = (math.sqrt(s.pressure_a_noise_variance_MPa2),
@@ -309,7 +337,7 @@ class ParameterIdentifier(UnscentedKalmanFilter):
                          hx=self._hx if self.resolution > 0 else _hx, fx=_unused_fx,
                          points=BatchJulierSigmaPoints(n, kappa=0.0))
         self.mode, self.config = mode, config
-        coeffs = model_coefficients(params, mode, supply_dynamic=False, ideal_actuators=True)
+        coeffs = model_coefficients(params, mode, supply_dynamic=dynamic, ideal_actuators=True)
         if mode == "valve":
             coeffs = coeffs._replace(supply_pressure=config.supply_pressure)
         self.coeffs = coeffs
@@ -321,8 +349,11 @@ class ParameterIdentifier(UnscentedKalmanFilter):
                           max(s.pressure_b_noise_variance_MPa2 + quantum, 1e-12)])
         q_state = config.q_state or Q_STATE.get(mode, VALVE_Q)
         self.random_walk_std = config.random_walk_std or RANDOM_WALK[mode]
-        self.Q = np.diag([*q_state, *[self.random_walk_std ** 2 + config.boost_std ** 2] * m])
-        self.P0 = np.diag([self.R[0, 0], 100.0, self.R[1, 1], self.R[2, 2],
+        extra_q = [config.supply_q] if dynamic else []
+        extra_p = [self.R[1, 1]] if dynamic else []
+        self.Q = np.diag([*q_state, *extra_q,
+                          *[self.random_walk_std ** 2 + config.boost_std ** 2] * m])
+        self.P0 = np.diag([self.R[0, 0], 100.0, self.R[1, 1], self.R[2, 2], *extra_p,
                            *[config.initial_std ** 2] * m])
         self.P = self.P0.copy()
         self.health = FilterHealth()
@@ -335,8 +366,9 @@ class ParameterIdentifier(UnscentedKalmanFilter):
         self._m = np.zeros(3)
         fields = type(self.coeffs)._fields
         # only a drive with a parameter that wears fast (the pump's leakage) watches for
-        # changes: the valve filter's statistic sits at a median of 15-21 (peaks 138)
-        # with the right parameters, and b, E, K_v have nothing to re-learn fast
+        # changes: b, E, K_v have nothing to re-learn fast (and the valve filter's
+        # statistic, with the supply pressure held constant, sat at a median of 15-23,
+        # peaks 138, with the right parameters; with p_s a state 1.8-2.0, peaks 25)
         self._detecting = config.detector_threshold > 0 and any(n in _FAST for n in self.names)
         self._reset_variance = np.array([
             (config.reset_std if name in _FAST else config.reset_std_slow) ** 2
@@ -353,7 +385,7 @@ class ParameterIdentifier(UnscentedKalmanFilter):
         # compile (or load from numba's cache) f[] now, not at the first sample
         points = np.zeros((self._num_sigmas, n))
         propagate_with_parameters(points, self._U, self._packed, self.initial,
-                                  self._slots, DIM_STATE, config.dt, config.substeps,
+                                  self._slots, self.dim_state, config.dt, config.substeps,
                                   self._one.copy(), self._work, points.copy())
 
     # ------------------------------------------------------------------ model
@@ -369,10 +401,11 @@ class ParameterIdentifier(UnscentedKalmanFilter):
             row[0, 5:] = self._U
         else:
             self._U[0] = float(u)  # type: ignore[arg-type]
-            row[0, 4] = self.coeffs.supply_pressure
+            self._U[1] = self.coeffs.supply_speed if self.coeffs.supply_dynamic else 0.0
+            row[0, 4] = self.coeffs.supply_pressure  # the sigma point's p_s when a state
             row[0, 5:] = (self._U[0], 0.0)
         propagate_with_parameters(sigmas, self._U, self._packed, self.initial, self._slots,
-                                  DIM_STATE, dt, self.config.substeps, row, self._work,
+                                  self.dim_state, dt, self.config.substeps, row, self._work,
                                   self.sigmas_f)
 
     def _hx(self, x: Array) -> Array:
@@ -390,6 +423,8 @@ class ParameterIdentifier(UnscentedKalmanFilter):
         starting values."""
         self.x = np.zeros(self._dim_x)
         self.x[:DIM_STATE] = [z[0], 0.0, z[1], z[2]]
+        if self.dim_state > DIM_STATE:
+            self.x[DIM_STATE] = self.coeffs.supply_pressure
         self.P = self.P0.copy()
         self.initialised = True
         self._k = self._k_event = 0
@@ -443,7 +478,7 @@ class ParameterIdentifier(UnscentedKalmanFilter):
         c = self.config
         since = (self._k - self._k_event) * c.dt
         q = self.random_walk_std ** 2 + c.boost_std ** 2 * math.exp(-since / c.boost_time_s)
-        idx = np.arange(DIM_STATE, self._dim_x)
+        idx = np.arange(self.dim_state, self._dim_x)
         self.Q[idx, idx] = q
 
     def _detect(self) -> None:
@@ -464,7 +499,7 @@ class ParameterIdentifier(UnscentedKalmanFilter):
         if (not self._detecting or self.detector_statistic <= c.detector_threshold
                 or (self._k - self._k_event) * c.dt < c.holdoff_s):
             return
-        n = DIM_STATE
+        n = self.dim_state
         variance = np.maximum(np.diag(self.P)[n:], self._reset_variance)
         self.P[n:, :] = 0.0
         self.P[:, n:] = 0.0
@@ -492,15 +527,15 @@ class ParameterIdentifier(UnscentedKalmanFilter):
     @property
     def parameters(self) -> dict[str, float]:
         """The current estimates of the parameters (thesis units, ``UNITS``)."""
-        values = self.initial * np.exp(self.x[DIM_STATE:])
+        values = self.initial * np.exp(self.x[self.dim_state:])
         return dict(zip(self.names, values.tolist(), strict=True))
 
     @property
     def parameter_std(self) -> dict[str, float]:
         """Their standard deviations (thesis units): ``value * sigma_theta``, the first
         order of ``exp``."""
-        sigma = np.sqrt(np.maximum(np.diag(self.P)[DIM_STATE:], 0.0))
-        values = self.initial * np.exp(self.x[DIM_STATE:])
+        sigma = np.sqrt(np.maximum(np.diag(self.P)[self.dim_state:], 0.0))
+        values = self.initial * np.exp(self.x[self.dim_state:])
         return dict(zip(self.names, (values * sigma).tolist(), strict=True))
 
 
