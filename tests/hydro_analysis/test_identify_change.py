@@ -57,6 +57,15 @@ def test_the_identify_plan_carries_its_excitation_and_changes() -> None:
     assert config.changes == CHANGES
 
 
+def test_the_pump_identify_square_wave_is_20_mm_and_the_valve_s_the_thesis_10() -> None:
+    # E learns from the pressure ringing of the steps (docs/experiments.md, The excitation)
+    amplitude = {mode: plan_experiment("identify", mode=mode).runs[0].config().reference
+                 .amplitude for mode in ("pump", "valve")}
+    assert amplitude == {"pump": pytest.approx(20.0), "valve": pytest.approx(10.0)}  # [mm]
+    given = plan_experiment("identify", mode="pump", amplitude=0.01).runs[0].config()
+    assert given.reference.amplitude == pytest.approx(10.0)
+
+
 @pytest.mark.parametrize(("kwargs", "match"), [
     ({"kind": "identify", "mode": "pump", "excitation": "sine"}, "excitation"),
     ({"kind": "step", "mode": "pump", "changes": (CHANGES[0].text(),)}, "identify experiment"),

@@ -21,9 +21,11 @@ friction    chirp 5 mm 0.1 -> 4 Hz over 66 s around 50 mm,              ``bag_fr
             transducers' resolution (per-direction friction; one
             sweep, ``bag``, without a resolution step or with
             ``p_sums=(12,)``)
-identify    square wave 10 mm at 0.5 Hz around 50 mm, 2 Hz design,      ``bag``
-            100 s (``excitation="step_chirp"``: plus a 4 mm chirp
-            0.1 -> 5 Hz); the online identifier (hydro_estimator.identify)
+identify    square wave 20 mm (pump; valve 10 mm) at 0.5 Hz around      ``bag``
+            50 mm, 2 Hz design,
+            100 s (``excitation="step_chirp"``: plus a chirp of 0.4
+            times the amplitude, 0.1 -> 5 Hz); the online identifier
+            (hydro_estimator.identify)
             runs over the recorded measurements and commands
 compare     both drives: the step (6 s, 2 Hz design) and the chirp      ``bag_pump_step``,
             (30 s by default, 5 Hz design)                              ``bag_valve_closedloop``
@@ -75,7 +77,10 @@ DEFAULTS: dict[str, dict[str, Any]] = {
     "openloop": {"duration": {"pump": 70.0, "valve": 100.0}},
     "leakage": {"duration": 10.0, "bandwidth": 2.0},
     "friction": {"duration": 66.0, "p_sum": 12.0, "proportional_gain": 1.0, "sweeps": 4},
-    "identify": {"duration": 100.0, "bandwidth": 2.0},
+    # the pump drive's square wave 20 mm: E learns from the pressure ringing at each step,
+    # +-0.3 MPa at 10 mm against the 0.4 MPa transducer step (converged 52-56 s on three
+    # rigs; 12-28 s at 20 mm, docs/experiments.md)
+    "identify": {"duration": 100.0, "bandwidth": 2.0, "amplitude": {"pump": 0.02}},
     "compare": {"duration": 30.0, "step_duration": 6.0, "step_bandwidth": 2.0,
                 "bandwidth": 5.0},
 }
@@ -131,8 +136,9 @@ def plan_experiment(kind: str, *, mode: str | None = None, bandwidth: float | No
         ``T:SECTION.KEY=VALUE`` (:mod:`hydro_plant.changes`; a worn pump:
         ``30:pump_circuit.internal_leakage_mm3_per_s_MPa=2194``).
     excitation
-        Identify: the closed loop's reference, ``step`` (the 10 mm square wave) or
-        ``step_chirp`` (the same plus a 4 mm chirp 0.1 -> 5 Hz over the run,
+        Identify: the closed loop's reference, ``step`` (the square wave, 20 mm for the
+        pump drive, 10 mm for the valve drive) or ``step_chirp`` (the same plus a chirp
+        of 0.4 times its amplitude, 0.1 -> 5 Hz over the run,
         :class:`~hydro_controller.references.Reference`).
     plant_options
         Compare: rig parameters ``SECTION.KEY=VALUE`` (the future-work options of 6.3,
@@ -200,7 +206,8 @@ def plan_experiment(kind: str, *, mode: str | None = None, bandwidth: float | No
     elif kind == "identify":
         add("identify", "identify", "bag",
             _options(mode, excitation, duration or d["duration"],  # type: ignore[arg-type]
-                     bandwidth=bandwidth or d["bandwidth"], amplitude=amplitude, p_sum=p_sum,
+                     bandwidth=bandwidth or d["bandwidth"], p_sum=p_sum,
+                     amplitude=d["amplitude"].get(mode) if amplitude is None else amplitude,
                      changes=list(changes) or None, **common))
     elif kind == "friction":
         sums = p_sums or dithered_pressure_sums(p_sum, params=rig, count=d["sweeps"])

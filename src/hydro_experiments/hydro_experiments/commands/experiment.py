@@ -66,7 +66,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--step-duration", type=float, metavar="S",
                    help="compare: the step runs' record length (default 6 s)")
     p.add_argument("--amplitude", type=float, metavar="M",
-                   help="step / chirp amplitude [m] (openloop: [V]); default the thesis'")
+                   help="step / chirp amplitude [m] (openloop: [V]); default the thesis' "
+                        "(identify: 0.02 for the pump drive)")
     p.add_argument("--p-sum", type=float, default=12.0, metavar="MPA",
                    help="pump drive chamber pressure sum (default 12)")
     p.add_argument("--p-sums", type=_floats, metavar="LIST",
