@@ -37,7 +37,9 @@ def test_readers_of_other_hosts_or_vendors_or_without_a_process_table_are_alive(
 
 
 def test_the_process_table_holds_this_process_and_not_a_killed_unreaped_child() -> None:
-    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    # the child blocks reading its stdin until killed: alive for as long as the test needs
+    child = subprocess.Popen([sys.executable, "-c", "import sys; sys.stdin.read()"],
+                             stdin=subprocess.PIPE)
     try:
         assert {os.getpid(), child.pid} <= live_process_ids()
         child.kill()
@@ -47,3 +49,4 @@ def test_the_process_table_holds_this_process_and_not_a_killed_unreaped_child() 
     finally:
         child.kill()
         child.wait(timeout=10)
+        child.stdin.close()

@@ -199,6 +199,19 @@ class StateFilter:
         self.initialise(z)
         return self.estimate()
 
+    def check(self, ok: bool | None = None, *, force: bool = False) -> None:
+        """:meth:`repair` when ``force``, when P fails the filter's quick test
+        (:meth:`_quick_ok`; ``ok``: its result, had already), or every
+        ``REPAIR_CHECK_EVERY`` steps (the full positive-definiteness test)."""
+        if ok is None:
+            ok = self._quick_ok()
+        if force or not ok or not self.health.steps % REPAIR_CHECK_EVERY:
+            self.repair()
+
+    def _quick_ok(self) -> bool:
+        """The test of P a filter can afford every sample."""
+        return bool(np.all(np.isfinite(self._holder.P)))
+
     def repair(self) -> None:
         """Make ``P`` a covariance again (:func:`repair_covariance`); a reset with a state
         that is not finite either makes the next finite sample start the filter again."""

@@ -210,16 +210,11 @@ class IdentifierConfig:
         does not fire [s] (the re-learning transient has biased innovations itself).
     q_state : tuple of 4 floats, optional
         Diagonal of the state part of Q [mm^2, (mm/s)^2, MPa^2, MPa^2]; default
-        (``Q_STATE``) the plain filters' (4.115) (pump) / (4.117) (valve), so that the
-        state estimate is theirs once the parameters are (10 times that made the
-        position estimate's error twice the plain filter's and the leakage worse) —
-        except the pump drive's position entry, a hundredth of (4.115)'s (2.36e-7 mm^2):
-        ``x' = x_dot`` is exact, and (4.115)'s 2.36e-5 mm^2 per 1 ms sample lets the
-        position wander like a white velocity of 5 mm/s. In a hold the flow balance of
-        chamber A (``C_i (2 p_A - p_B) + 2 C_e p_A``, mostly C_e at gamma = 1.96) shows as
-        the piston's creep, 0.015 mm/s for 5 % of C_e, which that noise hides; with it
-        the filter knew only the pressure level's combination of C_i and C_e
-        (correlation -0.99) and C_e came from the transients, slowly.
+        ``Q_STATE``: the plain filters' (4.115) (pump) / (4.117) (valve), so that the
+        state estimate is theirs once the parameters are, but the pump drive's position
+        entry a hundredth of (4.115)'s: ``x' = x_dot`` is exact, and the larger noise
+        hides the creep of the held piston that tells C_e from C_i
+        (docs/experiments.md, Tuning).
     dt : float
         Sample time [s].
     substeps : int
@@ -228,19 +223,12 @@ class IdentifierConfig:
         Valve drive: the model's supply pressure [MPa] (with ``supply_dynamic`` the
         supply pressure state's starting value).
     supply_dynamic : bool
-        Valve drive: the supply pressure ``p_s`` a state of the filter, integrated with
-        the model's supply (:func:`hydro_plant.model.supply_flows`: the two pumps at
-        ``valve_circuit.supply_pump_speed_rpm``, the relief valve at
-        ``relief_pressure_MPa``, the line volume ``supply_volume_mm3``, all from the
-        rig's parameters; not measured: the orifice flows it feeds tell it) instead of
-        held at ``supply_pressure``. The rig's supply sags by up to 0.4 MPa while the
-        piston moves (8.3 MPa at rest, 7.9 MPa in the square wave's moves); held
-        constant, the misfit shows as slowly varying innovations (the change detector's
-        statistic at a median of 21-23 where chi-square(3) has 2.4, peaks 110-140), and
-        the filter, taking them for white, was overconfident: on a rig with C_i 900,
-        C_e 100, b 3.2, E 1150, K_v 24500, E +1.7 % with std 0.54 %, the truth outside 3
-        std. With the state: median 1.8-2.0 (peaks 21-25), every 100 s valve final of
-        the three rigs within 1 %. (False: the old model, ``dim_state`` 4.)
+        Valve drive: the supply pressure ``p_s`` a state of the filter (not measured),
+        integrated with the model's supply (:func:`hydro_plant.model.supply_flows`: the
+        two pumps, the relief valve and the line volume of the rig's parameters), instead
+        of held at ``supply_pressure``: the rig's supply sags while the piston moves, and
+        held constant that misfit shows as slowly varying innovations that make the filter
+        overconfident (docs/experiments.md, Tuning). False: ``dim_state`` 4.
     supply_q : float
         Its process noise [MPa^2 per sample] (the pressures' of (4.117)).
     """

@@ -30,7 +30,6 @@ from numpy.typing import NDArray
 
 from hydro_estimator.common import (
     PUMP_Q,
-    REPAIR_CHECK_EVERY,
     Estimate,
     EstimatorConfig,
     FilterHealth,
@@ -132,7 +131,7 @@ class PumpKalmanFilter(StateFilter):
         else:
             m, ok = self._filterpy_step(z), None
         if self.health.count_update(m, len(z), ok):
-            self._check(ok)
+            self.check(ok)
         return self.estimate()
 
     def _filterpy_step(self, z: Array) -> int:
@@ -146,13 +145,7 @@ class PumpKalmanFilter(StateFilter):
             kf.update(z[valid], R=kf.R[np.ix_(valid, valid)], H=kf.H[valid])
         return int(valid.sum())
 
-    def _check(self, ok: bool | None = None) -> None:
-        """Repair P when its diagonal is not finite and positive, or (every
-        ``REPAIR_CHECK_EVERY`` steps) when it is not positive definite. ``ok``: that
-        diagonal test, done already."""
-        if ok is None:
-            d = self.kf.P.diagonal()
-            ok = d.min() > 0.0 and math.isfinite(d.sum())
-        if ok and self.health.steps % REPAIR_CHECK_EVERY:
-            return
-        self.repair()
+    def _quick_ok(self) -> bool:
+        """P's diagonal finite and positive."""
+        d = self.kf.P.diagonal()
+        return bool(d.min() > 0.0 and math.isfinite(d.sum()))

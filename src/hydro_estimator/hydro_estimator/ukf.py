@@ -37,7 +37,6 @@ from filterpy.kalman import JulierSigmaPoints, UnscentedKalmanFilter
 from numpy.typing import NDArray
 
 from hydro_estimator.common import (
-    REPAIR_CHECK_EVERY,
     VALVE_Q,
     Estimate,
     EstimatorConfig,
@@ -160,7 +159,7 @@ class _ValveFilterBase(StateFilter, UnscentedKalmanFilter):
             return not_run
         m, finite = self._sample(z, float(spool_command))
         if self.health.count_update(m, len(z), finite):
-            self._check(finite=finite)
+            self.check(finite)
         return self.estimate()
 
     def _sample(self, z: Array, u: float) -> tuple[int, bool | None]:
@@ -170,7 +169,7 @@ class _ValveFilterBase(StateFilter, UnscentedKalmanFilter):
         try:
             self.predict(UT=ut, u=u)
         except np.linalg.LinAlgError:  # P lost positive definiteness: repair, predict again
-            self._check(force=True)
+            self.check(force=True)
             self.predict(UT=ut, u=u)
         valid = np.isfinite(z)
         if valid.all():
@@ -180,20 +179,6 @@ class _ValveFilterBase(StateFilter, UnscentedKalmanFilter):
             self.update(z[valid], R=self.R[np.ix_(valid, valid)], UT=ut,
                         hx=lambda x: x[rows])
         return int(valid.sum()), None
-
-    def _check(self, *, force: bool = False, finite: bool | None = None) -> None:
-        """Repair P when it is not finite or (``force``, or every 100 steps) not PD.
-
-        The next predict's Cholesky factorisation checks positive definiteness on
-        every step anyway; a failure there calls this with ``force``. (``step`` calls
-        this only when there may be something to do.) ``finite``: P's
-        finiteness, checked already.
-        """
-        if finite is None:
-            finite = bool(np.all(np.isfinite(self.P)))
-        if not force and finite and self.health.steps % REPAIR_CHECK_EVERY:
-            return
-        self.repair()
 
 
 class ValveUnscentedKalmanFilter(_ValveFilterBase):
@@ -243,7 +228,7 @@ class ValveUnscentedKalmanFilter(_ValveFilterBase):
         m, finite = ukf_sample(self.x, self.P, u, z, self.Q, self.R, MEASURED,
                                self._constants, self.sigmas_f, self._scratch)
         if m < 0:  # P lost positive definiteness: repair, predict again (as filterpy's path)
-            self._check(force=True)
+            self.check(force=True)
             m, finite = ukf_sample(self.x, self.P, u, z, self.Q, self.R, MEASURED,
                                    self._constants, self.sigmas_f, self._scratch)
             if m < 0:

@@ -429,12 +429,20 @@ def _flush(node: Any, timeout_s: float) -> None:
     whose readers is in a process of this host that is gone (killed: it never
     acknowledges, and stays matched until its lease runs out)."""
     deadline = time.monotonic() + timeout_s
+    live: set[int] | None = None  # this host's processes, read once, when first needed
     for pub in list(getattr(node, "publishers", [])):
         left = deadline - time.monotonic()
         if left <= 0:
             return
         try:
-            gone = _gone_readers(node, pub.topic_name)
+            own = [i.endpoint_gid for i in node.get_publishers_info_by_topic(pub.topic_name)
+                   if i.node_name == node.get_name()
+                   and i.node_namespace == node.get_namespace()]
+            readers = [i.endpoint_gid
+                       for i in node.get_subscriptions_info_by_topic(pub.topic_name)]
+            if own and readers and live is None:
+                live = live_process_ids()
+            gone = gone_local_processes(readers, own[0], live) if own else []
             if gone:
                 node.get_logger().info(f"exit: {pub.topic_name}: not waiting for "
                                        f"acknowledgements, the process of a reader is gone "
@@ -446,16 +454,6 @@ def _flush(node: Any, timeout_s: float) -> None:
         if not acked:  # a subscriber (a recorder) may miss this topic's last samples
             node.get_logger().warning(f"exit: {pub.topic_name}: not every sample was "
                                       f"acknowledged within {timeout_s:g} s")
-
-
-def _gone_readers(node: Any, topic: str) -> list[int]:
-    """:func:`~hydro_msgs_py.endpoints.gone_local_processes` of ``topic``'s readers."""
-    own = [i.endpoint_gid for i in node.get_publishers_info_by_topic(topic)
-           if i.node_name == node.get_name() and i.node_namespace == node.get_namespace()]
-    if not own:
-        return []
-    readers = [i.endpoint_gid for i in node.get_subscriptions_info_by_topic(topic)]
-    return gone_local_processes(readers, own[0], live_process_ids())
 
 
 def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, *,

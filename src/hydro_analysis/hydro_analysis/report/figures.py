@@ -137,7 +137,7 @@ def _position_traces(ax: Axes, res: RunResult, w: NDArray[np.bool_] | None = Non
     ax.set_ylabel("position [mm]")
 
 
-# --------------------------------------------------------------------------- step
+# --------------------------------------------------------------------------- captions
 @functools.cache
 def _captions() -> dict[str, Any]:
     text = resources.files(__package__).joinpath("captions.yaml").read_text(encoding="utf-8")
