@@ -249,8 +249,10 @@ def test_a_node_prints_its_stacks_on_the_dump_signal_and_runs_on(tmp_path, ros_d
     try:  # the node logs its reference once built, after the dump handler is registered
         wait_for(lambda: logged("reference ") or proc.poll() is not None, 60, "the node up")
         proc.send_signal(STACK_DUMP_SIGNAL)
-        wait_for(lambda: logged("most recent call first") or proc.poll() is not None, 20,
-                 "the stack dump")
+        # faulthandler writes the dump frame by frame, innermost first: wait for its end
+        # (run_node's frame in node_support.py), not its first line
+        wait_for(lambda: (logged("most recent call first") and logged("node_support.py"))
+                 or proc.poll() is not None, 20, "the stack dump")
         assert proc.poll() is None  # a dump, not an exit
         text = log.read_text(encoding="utf-8", errors="replace")
         assert "most recent call first" in text and "node_support.py" in text, text
