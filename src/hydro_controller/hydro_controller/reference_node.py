@@ -51,9 +51,9 @@ def reference_from(p: dict) -> Reference:
     scale = 1.0 if p["unit"] == "V" else 1.0 / M_PER_MM
     try:
         return Reference(p["signal"], p["amplitude"] * scale, p["offset"] * scale,
-                         p["frequency"], p["f0"], p["f1"], p["sweep_duration"],
-                         p["tau"] if p["tau"] > 0 else math.inf,
-                         "V" if p["unit"] == "V" else "mm")
+                         "V" if p["unit"] == "V" else "mm", frequency=p["frequency"],
+                         f0=p["f0"], f1=p["f1"], duration=p["sweep_duration"],
+                         tau=p["tau"] if p["tau"] > 0 else math.inf)
     except HydroError as err:
         raise ParameterError(f"reference parameters: {err}") from None
 

@@ -49,6 +49,8 @@ class Reference:
         [mm] or [V].
     offset : float
         [mm] or [V].
+    unit : str
+        ``"mm"`` (position reference) or ``"V"`` (open-loop drive reference).
     frequency : float
         step, sine [Hz].
     f0, f1 : float
@@ -57,19 +59,17 @@ class Reference:
         chirp / decaying sweep sweep time [s].
     tau : float
         decaying sweep amplitude time constant [s].
-    unit : str
-        ``"mm"`` (position reference) or ``"V"`` (open-loop drive reference).
     """
 
     kind: str
     amplitude: float = 0.0
     offset: float = 0.0
+    unit: str = "mm"
     frequency: float = 0.5
     f0: float = 0.1
     f1: float = 10.0
     duration: float = 100.0
     tau: float = math.inf
-    unit: str = "mm"
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -166,15 +166,17 @@ def thesis_reference(kind: str, mode: str, *, amplitude: float | None = None,
         return default if value is None else float(value)
 
     if kind == "step":
-        return Reference("step", pick(amplitude, 10.0), pick(offset, 50.0), pick(frequency, 0.5))
+        return Reference("step", pick(amplitude, 10.0), pick(offset, 50.0),
+                         frequency=pick(frequency, 0.5))
     if kind == "sine":
-        return Reference("sine", pick(amplitude, 5.0), pick(offset, 50.0), pick(frequency, 1.0))
+        return Reference("sine", pick(amplitude, 5.0), pick(offset, 50.0),
+                         frequency=pick(frequency, 1.0))
     if kind == "chirp":
         return Reference("chirp", pick(amplitude, 4.0), pick(offset, 50.0), f0=pick(f0, 0.1),
                          f1=pick(f1, 10.0), duration=pick(duration, 100.0))
     if kind == "step_chirp":
         return Reference("step_chirp", pick(amplitude, 10.0), pick(offset, 50.0),
-                         pick(frequency, 0.5), f0=pick(f0, 0.1), f1=pick(f1, 5.0),
+                         frequency=pick(frequency, 0.5), f0=pick(f0, 0.1), f1=pick(f1, 5.0),
                          duration=pick(duration, 100.0))
     if kind == "friction":
         return Reference("chirp", pick(amplitude, 5.0), pick(offset, 50.0), f0=pick(f0, 0.1),

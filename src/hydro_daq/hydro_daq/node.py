@@ -43,15 +43,7 @@ from hydro_daq.sources import Source, node_name
 from hydro_daq.watchdog import IDLE_WAIT_NS, LockstepWatchdog, run_watchdog
 from hydro_msgs_py import interface as hi
 from hydro_msgs_py import intra_process
-from hydro_msgs_py.node_support import (
-    create_housekeeping_timer,
-    declare,
-    drive_executor,
-    request_stop,
-    run_housekeeping,
-    run_node,
-    write_stats_file,
-)
+from hydro_msgs_py import node_support as support
 from hydro_msgs_py.sample_source import (
     RECENT_LATENCIES,
     MeasurementPublisher,
@@ -68,11 +60,11 @@ LEVELS = {"ok": hi.OK, "warn": hi.WARN, "error": hi.ERROR}
 class DaqNode(TransitionReports, DirectLoop, LifecycleNode):
     """The DAQ bridge (see the module docstring)."""
 
-    housekeeping = staticmethod(run_housekeeping)  # the fast path's slack (DirectLoop)
+    housekeeping = staticmethod(support.run_housekeeping)  # the fast path's slack (DirectLoop)
 
     def __init__(self, *, cli_args: list[str] | None = None) -> None:
         super().__init__("daq", cli_args=cli_args)
-        p = declare(self, SPECS, on_change=self.on_change)
+        p = support.declare(self, SPECS, on_change=self.on_change)
         check_node_parameters(p)
         self.p = p
         self.mode: str = p["mode"]
@@ -113,7 +105,7 @@ class DaqNode(TransitionReports, DirectLoop, LifecycleNode):
             self._create_topics()
         self._guard_change_state()
         self.started = time.monotonic()
-        create_housekeeping_timer(self, p["diagnostics_period"], self.publish_diagnostics)
+        support.create_housekeeping_timer(self, p["diagnostics_period"], self.publish_diagnostics)
         self.create_timer(0.01, self.tick)
         self.get_logger().info(f"{self.mode} DAQ bridge, {p['backend']} backend, {p['clock']} "
                                f"clock, watchdog {p['watchdog_timeout'] * 1e3:g} ms; "
@@ -319,7 +311,7 @@ class DaqNode(TransitionReports, DirectLoop, LifecycleNode):
                     with self._lock:
                         cycle.sample_sent()
                     if self.fast_path:
-                        drive_executor(self._drive_lockstep)  # begins at the next spin
+                        support.drive_executor(self._drive_lockstep)  # begins at the next spin
                     loop.start()  # sample 0 (on the fast path: the chain, without the lock)
                 else:
                     self._start_realtime(paced=False)
@@ -346,7 +338,7 @@ class DaqNode(TransitionReports, DirectLoop, LifecycleNode):
             return
         loop.state = "starting"
         if self.fast_path:  # the loop in the executor's thread: it calls the other nodes
-            drive_executor(lambda spin_once, stopped: self._drive_realtime(
+            support.drive_executor(lambda spin_once, stopped: self._drive_realtime(
                 loop, spin_once, stopped, paced=paced))  # begins at the next spin
             return
         self._thread = threading.Thread(
@@ -477,10 +469,10 @@ class DaqNode(TransitionReports, DirectLoop, LifecycleNode):
         self.write_stats()
         k = self.loop.k if self.loop is not None else 0
         self.get_logger().info(f"run ended at sample {k}: outputs safe")
-        request_stop()
+        support.request_stop()
 
     def write_stats(self) -> None:
-        write_stats_file(self.stats_file, self.stats())
+        support.write_stats_file(self.stats_file, self.stats())
 
     def close(self) -> None:
         """Process exit (end of run, Ctrl-C, SIGTERM): safe values, then released."""
@@ -493,7 +485,7 @@ def _ignore(_: np.ndarray) -> None:
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``daq_node`` (``ros2 run hydro_daq daq_node``)."""
-    return run_node(DaqNode, args, name="daq_node")
+    return support.run_node(DaqNode, args, name="daq_node")
 
 
 if __name__ == "__main__":  # pragma: no cover
