@@ -22,7 +22,7 @@ The small matrix products (n = 4 states, m <= 3 channels) are loops, faster than
 calls at these sizes. Most of a sample's few microseconds is numba's argument unboxing:
 the model's coefficients therefore travel as a float array (:func:`pack_coefficients`),
 rebuilt into a :class:`ModelCoefficients` inside the kernel (unboxing the named tuple
-alone costs about 3 us a call).
+alone costs about 3 us a call); both live with the model (:mod:`hydro_plant.model`).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from hydro_plant.model import N_STATES, ModelCoefficients, rig_step
+from hydro_plant.model import N_STATES, pack_coefficients, rig_step, unpack_coefficients
 
 __all__ = ["pack_coefficients", "unpack_coefficients", "upper_cholesky", "inverse",
            "julier_rows", "mean_covariance", "kf_step", "ukf_predict", "ukf_update",
@@ -44,24 +44,6 @@ __all__ = ["pack_coefficients", "unpack_coefficients", "upper_cholesky", "invers
 Array = NDArray[np.float64]
 CHOLESKY_FAILED_BEFORE = -1  #: UKF: P not positive definite before the predict (x, P kept)
 CHOLESKY_FAILED_AFTER = -2  #: UKF: the predicted P not positive definite (x, P = prior)
-
-
-def pack_coefficients(c: ModelCoefficients) -> Array:
-    """The model's coefficients as a float array, in the order of ``ModelCoefficients``."""
-    return np.array([float(v) for v in c])
-
-
-@njit(cache=True)
-def unpack_coefficients(a: Array) -> ModelCoefficients:
-    """The inverse of :func:`pack_coefficients` (inside compiled code)."""
-    # positional, in the order of ModelCoefficients' fields (the int fields: circuit,
-    # friction, supply_dynamic); tests/hydro_estimator/test_compiled_filters.py checks the
-    # round trip, so a field added to the model without a slot here fails there
-    return ModelCoefficients(
-        int(a[0]), a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], a[10], a[11], a[12],
-        a[13], a[14], int(a[15]), a[16], a[17], a[18], a[19], a[20], a[21], a[22], a[23],
-        a[24], a[25], a[26], a[27], a[28], a[29], a[30], a[31], a[32], a[33], a[34], a[35],
-        a[36], int(a[37]), a[38], a[39])
 
 
 # --------------------------------------------------------------------------- linear algebra

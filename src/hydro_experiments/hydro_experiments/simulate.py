@@ -34,8 +34,10 @@ from tqdm import tqdm
 from hydro_analysis.runconfig import RunConfig
 from hydro_controller.laws import make_law
 from hydro_estimator import make_estimator
+from hydro_estimator.common import Estimate
 from hydro_msgs_py.channels import channels_for, model_scale
 from hydro_msgs_py.units import Wire
+from hydro_plant.model import N_STATES
 from hydro_plant.params import params_to_yaml
 from hydro_plant.plant import Plant
 from hydro_plant.sensors import SensorModel
@@ -71,68 +73,73 @@ def simulate(config: RunConfig, *, progress: bool | None = None) -> dict[str, An
     law = make_law(params, mode, config.law)
     t = np.arange(n) * dt
     reference = config.reference(t)
-    channels = channels_for(mode)
-    # one column per channel, in the models' thesis units (mm, MPa, rev/s, V, N)
-    col = {c.name: i for i, c in enumerate(channels)}
-    rec = np.full((n, len(channels)), np.nan)
     pump = mode == "pump"
     closed = config.reference.unit == "mm"
-    rec[:, col["x_ref" if closed else "u_ref"]] = reference  # as the reference node publishes it
-    state_cols = [col[k] for k in ("x", "v", "p_a", "p_b")]
-    meas_cols = [col[k] for k in ("x_meas", "p_a_meas", "p_b_meas")]
-    if pump:
-        drive_state = [col["n1"], col["n2"]]  # model state 5, 6: pump speeds [rev/s]
-        drive_meas = [col["n1_meas"], col["n2_meas"]]  # sensor channels aux0, aux1
-        command_cols = [col["n1_cmd"], col["n2_cmd"]]
-    else:
-        drive_state = [col["spool"]]  # model state 5: spool position [V]
-        drive_meas = [col["spool_meas"]]  # sensor channel aux0
-        command_cols = [col["u"]]
-        i_ps, i_ps_meas = col["p_s"], col["p_s_meas"]
-    i_xh, i_vh, i_fh = col["x_hat"], col["v_hat"], col["f_load_hat"]
-    i_pah, i_pbh = col["p_a_hat"], col["p_b_hat"]
+    # per sample, whole rows (one store each); the channels are cut from them after the loop
+    states = np.empty((n, N_STATES))  # the model state, thesis units (mm, MPa, rev/s, V)
+    readings = np.empty((n, 6))  # the sensor model's channels
+    estimates = np.empty((n, len(Estimate._fields)))
+    commands = np.empty((n, 2 if pump else 1))
     u_prev: Any = np.zeros(2) if pump else 0.0
     show = sys.stderr.isatty() if progress is None else progress
     wire_ref = Wire.length_mm if closed else float
+    length_mm, pressure_mpa, speed_rev_s = Wire.length_mm, Wire.pressure_mpa, Wire.speed_rev_s
+    load_pressure_mpa = Wire.load_pressure_mpa
     area_b = params.cylinder.area_b_mm2
     z_wire = np.zeros(3)
-    for k in tqdm(range(n), disable=not show, unit="sample", unit_scale=True, mininterval=0.5,
-                  desc=f"simulate {mode}"):
+    for k, x_ref in enumerate(tqdm(reference.tolist(), disable=not show, unit="sample",
+                                   unit_scale=True, mininterval=0.5, desc=f"simulate {mode}")):
         state = plant.state
+        states[k] = state
         z = sensors.measure(state)
-        z_wire[0] = Wire.length_mm(z[0])
-        z_wire[1] = Wire.pressure_mpa(z[1])
-        z_wire[2] = Wire.pressure_mpa(z[2])
+        readings[k] = z
+        z_wire[0] = length_mm(z[0])
+        z_wire[1] = pressure_mpa(z[1])
+        z_wire[2] = pressure_mpa(z[2])
         est = estimator.step(z_wire, u_prev)
-        command = law.command(wire_ref(reference[k]), Wire.length_mm(est.x),
-                              Wire.length_mm(est.v), Wire.load_pressure_mpa(est.p_load, area_b))
-        row = rec[k]
-        row[state_cols] = state[0:4]
-        row[meas_cols] = z[0:3]
-        row[drive_meas] = z[4:4 + len(drive_meas)]
-        row[drive_state] = state[5:5 + len(drive_state)]
-        row[i_xh] = est.x
-        row[i_vh] = est.v
-        row[i_fh] = est.p_load * area_b  # the estimate's load force A_B p_L [N]
-        row[i_pah] = est.p_a
-        row[i_pbh] = est.p_b
+        estimates[k] = est
+        command = law.command(wire_ref(x_ref), length_mm(est.x), length_mm(est.v),
+                              load_pressure_mpa(est.p_load, area_b))
         if pump:
-            u_prev = np.array([Wire.speed_rev_s(command[0]), Wire.speed_rev_s(command[1])])
-            row[command_cols] = command
+            u_prev = np.array([speed_rev_s(command[0]), speed_rev_s(command[1])])
+            commands[k] = command
             plant.step(u_prev)
         else:
-            row[i_ps] = state[4]
-            row[i_ps_meas] = z[3]
             u_prev = float(command)
-            row[command_cols] = u_prev
+            commands[k, 0] = u_prev
             plant.step((u_prev,))
-    if pump:
-        rec[:, col["u"]] = rec[:, col["n2_cmd"]]  # the loop's command is pump 2's speed
+    rec = _channel_columns(mode, closed, reference, states, readings, estimates, commands,
+                           area_b)
     out: dict[str, Any] = {"t": t}
-    for c in channels:
-        out[c.name] = rec[:, col[c.name]] * model_scale(c)
+    for c in channels_for(mode):
+        out[c.name] = rec[c.name] * model_scale(c)
     out["meta"] = _meta(config, estimator, law)
     return out
+
+
+def _channel_columns(mode: str, closed: bool, reference: Array, states: Array,
+                     readings: Array, estimates: Array, commands: Array, area_b: float
+                     ) -> dict[str, Array]:
+    """Every channel of the drive (:func:`hydro_msgs_py.channels.channels_for`) in the
+    models' thesis units, cut from the loop's rows; NaN where a run has none."""
+    n = states.shape[0]
+    est = {name: estimates[:, i] for i, name in enumerate(Estimate._fields)}
+    rec = {"x": states[:, 0], "v": states[:, 1], "p_a": states[:, 2], "p_b": states[:, 3],
+           "x_meas": readings[:, 0], "p_a_meas": readings[:, 1], "p_b_meas": readings[:, 2],
+           "x_hat": est["x"], "v_hat": est["v"], "p_a_hat": est["p_a"], "p_b_hat": est["p_b"],
+           "f_load_hat": est["p_load"] * area_b,  # the estimate's load force A_B p_L [N]
+           # as the reference node publishes it
+           "x_ref": reference if closed else np.full(n, np.nan),
+           "u_ref": np.full(n, np.nan) if closed else reference}
+    if mode == "pump":
+        rec.update(n1=states[:, 5], n2=states[:, 6],  # model state 5, 6: pump speeds [rev/s]
+                   n1_meas=readings[:, 4], n2_meas=readings[:, 5],  # sensor channels aux0, 1
+                   n1_cmd=commands[:, 0], n2_cmd=commands[:, 1],
+                   u=commands[:, 1])  # the loop's command is pump 2's speed
+    else:
+        rec.update(spool=states[:, 5], spool_meas=readings[:, 4],  # model state 5, aux0 [V]
+                   u=commands[:, 0], p_s=states[:, 4], p_s_meas=readings[:, 3])
+    return {c.name: rec.get(c.name, np.full(n, np.nan)) for c in channels_for(mode)}
 
 
 def _meta(config: RunConfig, estimator: Any, law: Any) -> dict[str, Any]:

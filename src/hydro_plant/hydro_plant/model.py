@@ -56,6 +56,9 @@ __all__ = [
     "model_coefficients",
     "rig_rhs",
     "rig_step",
+    "rig_step_packed",
+    "pack_coefficients",
+    "unpack_coefficients",
     "make_workspace",
     "state_columns",
     "orifice_flows",
@@ -419,6 +422,34 @@ def rig_step(X: Array, U: Array, c: ModelCoefficients, dt: float, substeps: int,
             for j in range(cols):
                 X[i, j] += h / 6.0 * (k1[i, j] + 2.0 * k2[i, j] + 2.0 * k3[i, j] + k4[i, j])
         _hold_algebraic(X, U, c)
+
+
+def pack_coefficients(c: ModelCoefficients) -> Array:
+    """The model's coefficients as a float array, in the order of ``ModelCoefficients``:
+    what a compiled function takes instead of the named tuple, whose unboxing costs
+    about 3 us a call (numba types every field at each call)."""
+    return np.array([float(v) for v in c])
+
+
+@njit(cache=True)
+def unpack_coefficients(a: Array) -> ModelCoefficients:
+    """The inverse of :func:`pack_coefficients` (inside compiled code)."""
+    # positional, in the order of ModelCoefficients' fields (the int fields: circuit,
+    # friction, supply_dynamic); tests/hydro_estimator/test_compiled_filters.py checks the
+    # round trip, so a field added to the model without a slot here fails there
+    return ModelCoefficients(
+        int(a[0]), a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], a[10], a[11], a[12],
+        a[13], a[14], int(a[15]), a[16], a[17], a[18], a[19], a[20], a[21], a[22], a[23],
+        a[24], a[25], a[26], a[27], a[28], a[29], a[30], a[31], a[32], a[33], a[34], a[35],
+        a[36], int(a[37]), a[38], a[39])
+
+
+@njit(cache=True)
+def rig_step_packed(X: Array, U: Array, packed: Array, dt: float, substeps: int,
+                    work: Array) -> None:
+    """:func:`rig_step` with the coefficients packed (:func:`pack_coefficients`); the
+    same result, 1.7-2.4 us a call instead of 5.1-5.8 (``hydro bench``'s plant step)."""
+    rig_step(X, U, unpack_coefficients(packed), dt, substeps, work)
 
 
 def make_workspace(rows: int, columns: int = N_STATES) -> Array:

@@ -18,7 +18,8 @@ from hydro_plant.model import (
     ModelCoefficients,
     make_workspace,
     model_coefficients,
-    rig_step,
+    pack_coefficients,
+    rig_step_packed,
     stable_substeps,
     state_columns,
 )
@@ -104,8 +105,9 @@ class Plant:
         self._work = make_workspace(1, columns)
         # compile (or load from numba's cache) now, not at the first sample: that took
         # 0.25-0.5 s, in a lockstep DAQ bridge with its lock held (the watchdog waited)
-        rig_step(self._X.copy(), self._U.copy(), self.coeffs, self.dt, self.substeps,
-                 make_workspace(1, columns))
+        self._packed = pack_coefficients(self.coeffs)
+        rig_step_packed(self._X.copy(), self._U.copy(), self._packed, self.dt, self.substeps,
+                        make_workspace(1, columns))
         self.time = 0.0
         self._steps = 0
         # [(sample index, coefficients from it on)], the next first
@@ -135,7 +137,7 @@ class Plant:
             self._U[0] = command[0]
         if self._pending and self._steps >= self._pending[-1][0]:
             self._apply_change()
-        rig_step(self._X, self._U, self.coeffs, self.dt, self.substeps, self._work)
+        rig_step_packed(self._X, self._U, self._packed, self.dt, self.substeps, self._work)
         self._steps += 1
         self.time = self._steps * self.dt
 
@@ -143,6 +145,7 @@ class Plant:
         """Switch to the coefficients of the change due at this sample."""
         _, coeffs = self._pending.pop()
         self.coeffs = coeffs
+        self._packed = pack_coefficients(coeffs)
         self.substeps = stable_substeps(coeffs, self.dt)
 
     def set_supply_speed(self, rev_per_s: float) -> None:
