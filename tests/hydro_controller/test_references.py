@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from hydro_controller.references import Reference, thesis_reference
+from hydro_controller.references import Reference, SampledReference, thesis_reference
 from hydro_plant.errors import ParameterError
 
 T = np.arange(0, 100, 1e-3)
@@ -71,6 +71,18 @@ def test_one_sample_equals_the_vectorised_signal(kind: str) -> None:
     r = thesis_reference(kind, "valve")
     t = np.linspace(0, 20, 97)
     assert_allclose([r.sample(ti) for ti in t], r(t), rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("kind", ["step", "sine", "chirp", "step_chirp", "openloop"])
+def test_the_sampled_reference_is_the_offline_signal_on_the_grid_in_any_order(kind) -> None:
+    r = thesis_reference(kind, "pump")
+    offline = r(np.arange(3500) * 1e-3)  # as hydro simulate forms t_k = k dt
+    grid = SampledReference(r, 1e-3, block=1000)
+    # forwards over block ends, back to an earlier block (a resent window), a late start
+    order = [*range(0, 1200), *range(990, 1010), 3499, *range(2000, 2100), 5, 999, 1000]
+    values = [grid.at(k) for k in order]
+    assert values == offline[order].tolist()  # bit for bit
+    assert all(type(v) is float for v in values)
 
 
 @pytest.mark.parametrize("kwargs, match", [

@@ -24,7 +24,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from hydro_controller.references import KINDS, Reference
+from hydro_controller.references import KINDS, Reference, SampledReference
 from hydro_msgs_py import interface as hi
 from hydro_msgs_py.errors import HydroError, ParameterError
 from hydro_msgs_py.node_support import COMMON, declare, run_node, spec
@@ -66,6 +66,7 @@ class ReferenceNode(Node):
         p = declare(self, SPECS)
         self.executor_kind = p["executor"]
         self.reference = reference_from(p)
+        self.grid = SampledReference(self.reference, hi.SAMPLE_PERIOD_NS / NS_PER_S)
         self.msgs = hi.Messages()
         self.last_ns = -hi.SAMPLE_PERIOD_NS  # stamp of the newest sample sent
         self.clock_ns = -1  # newest /clock tick
@@ -79,8 +80,8 @@ class ReferenceNode(Node):
                                     hi.LATEST_QOS, self.counts)
         self.get_logger().info(f"reference {self.reference}")
 
-    def publish_at(self, ns: int, t: float) -> None:
-        self.pub.publish(self.msgs.reference(ns, self.reference.sample(t), self.reference.unit))
+    def publish_at(self, ns: int, value: float) -> None:
+        self.pub.publish(self.msgs.reference(ns, value, self.reference.unit))
 
     def on_clock(self, msg: Clock) -> None:
         ns = hi.stamp_ns(msg.clock)
@@ -89,8 +90,7 @@ class ReferenceNode(Node):
         self.clock_ns = ns
         last = ns + hi.REFERENCE_LEAD_NS
         for stamp in range(max(first, 0), last + 1, period):
-            k = stamp // period
-            self.publish_at(stamp, k * (period / NS_PER_S))  # t_k = k dt, as offline
+            self.publish_at(stamp, self.grid.at(stamp // period))  # t_k = k dt, as offline
         self.last_ns = max(self.last_ns, last)
 
     def on_sample(self, msg: bytes) -> None:
@@ -101,7 +101,9 @@ class ReferenceNode(Node):
         if ns <= self.last_ns:
             return
         self.last_ns = ns
-        self.publish_at(ns, (ns - self.start_ns) / NS_PER_S)
+        k, off_grid = divmod(ns - self.start_ns, hi.SAMPLE_PERIOD_NS)
+        self.publish_at(ns, self.reference.sample((ns - self.start_ns) / NS_PER_S) if off_grid
+                        else self.grid.at(k))
 
 
 def main(args: list[str] | None = None) -> int:

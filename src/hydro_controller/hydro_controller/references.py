@@ -31,10 +31,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from hydro_plant.errors import ParameterError
 
-__all__ = ["Reference", "KINDS", "CHIRP_FRACTION", "thesis_reference"]
+__all__ = ["Reference", "SampledReference", "KINDS", "CHIRP_FRACTION", "BLOCK_SAMPLES",
+           "thesis_reference"]
 
 KINDS = ("step", "sine", "chirp", "decaying_sweep", "constant", "step_chirp")
 CHIRP_FRACTION = 0.4  # step_chirp: chirp amplitude / step amplitude (5.4.3 4 mm / 5.2 10 mm)
+BLOCK_SAMPLES = 1000  # samples of a SampledReference block: 1 s at 1 kHz
 
 
 @dataclass(frozen=True)
@@ -140,6 +142,32 @@ class Reference:
             return math.inf
         f = self.frequency if self.kind == "sine" else max(self.f0, self.f1)
         return 2 * math.pi * f * self.amplitude
+
+
+class SampledReference:
+    """A :class:`Reference` on the sample grid ``t_k = k dt``, worked out a block of
+    ``block`` samples at a time: one vectorised call per block, where a call per sample
+    cost about 15 us for a chirp (``scipy.signal.chirp`` on one value). The blocks start
+    at multiples of ``block``, so a sample has one value however it is asked for (a
+    resent window, a run started late); ``t_k`` is ``k * dt``, as ``hydro simulate``
+    forms it."""
+
+    def __init__(self, reference: Reference, dt: float, block: int = BLOCK_SAMPLES) -> None:
+        self.reference = reference
+        self.dt = float(dt)
+        self.block = int(block)
+        self._first = 0
+        self._values: list[float] = []
+
+    def at(self, k: int) -> float:
+        """The value at sample ``k`` (``k >= 0``)."""
+        i = k - self._first
+        if not 0 <= i < len(self._values):
+            self._first = k - k % self.block
+            grid = np.arange(self._first, self._first + self.block) * self.dt
+            self._values = self.reference(grid).tolist()
+            i = k - self._first
+        return self._values[i]
 
 
 def thesis_reference(kind: str, mode: str, *, amplitude: float | None = None,

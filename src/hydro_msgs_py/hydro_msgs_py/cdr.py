@@ -33,7 +33,8 @@ __all__ = ["stamp_ns", "decode_joint_state", "decode_fluid_pressure", "JointStat
            "FluidPressureEncoder", "CdrError"]
 
 _ORIGIN = 4  # alignment counts from the end of the encapsulation header
-_LITTLE_ENDIAN = (b"\x00\x01", b"\x00\x03")  # CDR_LE, PL_CDR_LE: what rmw on x86/ARM writes
+_LITTLE_ENDIAN_IDS = (1, 3)  # encapsulation 00 01 / 00 03: CDR_LE, PL_CDR_LE (rmw on x86/ARM)
+_STAMP = struct.Struct("<iI")  # Header.stamp: int32 sec, uint32 nanosec
 
 
 class CdrError(ValueError):
@@ -41,7 +42,7 @@ class CdrError(ValueError):
 
 
 def _order(buf: bytes) -> str:
-    if bytes(buf[:2]) not in _LITTLE_ENDIAN:
+    if len(buf) < 2 or buf[0] != 0 or buf[1] not in _LITTLE_ENDIAN_IDS:
         raise CdrError(f"not little-endian CDR: encapsulation {bytes(buf[:4])!r}")
     return "<"
 
@@ -76,7 +77,8 @@ def header_stamp(buf: bytes) -> tuple[int, int]:
     """The header stamp ``(sec, nanosec)`` of a serialized message whose first field is a
     Header."""
     try:
-        return struct.unpack_from(_order(buf) + "iI", buf, _ORIGIN)
+        _order(buf)
+        return _STAMP.unpack_from(buf, _ORIGIN)
     except struct.error:
         raise CdrError("message too short for a header stamp") from None
 
@@ -193,10 +195,9 @@ class _Template:
 
     def __init__(self, template: bytearray) -> None:
         self.buf = template
-        self._stamp = struct.Struct("<iI")
 
     def _stamp_into(self, ns: int) -> None:
-        self._stamp.pack_into(self.buf, _ORIGIN, *divmod(ns, NS_PER_S))
+        _STAMP.pack_into(self.buf, _ORIGIN, *divmod(ns, NS_PER_S))
 
 
 class JointStateEncoder(_Template):
