@@ -63,6 +63,17 @@ def test_lockstep_forgets_the_unpaired_inputs_older_than_a_pair() -> None:
     assert p.on_estimate(3 * MS, EST) == Pair(3 * MS, 53.0, EST)
 
 
+def test_lockstep_forgets_an_input_that_came_out_of_stamp_order_once_it_is_old() -> None:
+    p = pairing()
+    for k in (3, 5, 2):  # 2 after 5: two publishers, or a reordered delivery
+        p.on_reference(k * MS, 50.0 + k, "mm")
+    assert p.on_estimate(3 * MS, EST) == Pair(3 * MS, 53.0, EST)
+    assert p.waiting in (1, 2)  # 5; 2 at the latest once those before it are gone
+    assert p.on_estimate(5 * MS, EST) == Pair(5 * MS, 55.0, EST)
+    assert p.waiting == 0
+    assert p.on_reference(2 * MS, 52.0, "mm") is Verdict.STALE
+
+
 def test_realtime_pairs_every_estimate_with_the_newest_reference() -> None:
     p = pairing(lockstep=False)
     assert p.on_estimate(MS, EST) is Verdict.UNUSED  # no reference yet

@@ -143,7 +143,13 @@ class Pairing:
             return Verdict.WAITING
         pair = self._pair(ns, references.pop(ns), estimates.pop(ns))
         for d in (estimates, references):
-            for t in [t for t in d if t < ns]:
+            # the older ones, from the front: a publisher's stamps come in order (a resent
+            # stamp keeps its place), and a straggler is reached once those before it go;
+            # not a scan of the references' lead window (200 of them) at every sample
+            while d:
+                t = next(iter(d))
+                if t >= ns:
+                    break
                 del d[t]
         return pair
 

@@ -197,7 +197,7 @@ class _Template:
         self.buf = template
 
     def _stamp_into(self, ns: int) -> None:
-        _STAMP.pack_into(self.buf, _ORIGIN, *divmod(ns, NS_PER_S))
+        _STAMP.pack_into(self.buf, _ORIGIN, ns // NS_PER_S, ns % NS_PER_S)
 
 
 class JointStateEncoder(_Template):
@@ -211,7 +211,7 @@ class JointStateEncoder(_Template):
         buf += struct.pack("<I", len(names))
         for name in names:
             _put_string(buf, name)
-        self._arrays = []
+        self._arrays = []  # (values' Struct, offset) of position, velocity, effort
         for n in (n_position, n_velocity, n_effort):
             _pad(buf, 4)
             buf += struct.pack("<I", n)
@@ -220,16 +220,23 @@ class JointStateEncoder(_Template):
             self._arrays.append((struct.Struct(f"<{n}d"), len(buf)))
             buf += bytes(8 * n)
         super().__init__(buf)
+        self._lengths = (n_position, n_velocity, n_effort)
 
     def encode(self, ns: int, position: Sequence[float] = (), velocity: Sequence[float] = (),
                effort: Sequence[float] = ()) -> bytes:
         """The serialized message stamped ``ns`` (values: as many as the encoder's
         lengths)."""
-        self._stamp_into(ns)
-        for (fmt, off), values in zip(self._arrays, (position, velocity, effort), strict=True):
-            if fmt.size:
-                fmt.pack_into(self.buf, off, *values)
-        return bytes(self.buf)
+        buf = self.buf
+        _STAMP.pack_into(buf, _ORIGIN, ns // NS_PER_S, ns % NS_PER_S)
+        (fp, op), (fv, ov), (fe, oe) = self._arrays
+        n_p, n_v, n_e = self._lengths
+        if n_p:
+            fp.pack_into(buf, op, *position)
+        if n_v:
+            fv.pack_into(buf, ov, *velocity)
+        if n_e:
+            fe.pack_into(buf, oe, *effort)
+        return bytes(buf)
 
 
 class FluidPressureEncoder(_Template):

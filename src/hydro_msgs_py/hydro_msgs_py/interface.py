@@ -44,6 +44,7 @@ import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.qos import (
@@ -310,7 +311,7 @@ class Messages:
         ``supply`` (effort [Pa gauge]) and ``servo_valve`` (position [V], velocity [V/s]).
         """
         nan = math.nan
-        x, v, pa, pb, ps, a0, a1 = (float(s) for s in state[:7])
+        x, v, pa, pb, ps, a0, a1 = np.asarray(state[:7], dtype=float).tolist()
         force = self.area_a * pa - self.area_b * pb
         if mode == "pump":
             return self._joint_state(
