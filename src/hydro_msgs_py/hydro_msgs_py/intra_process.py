@@ -49,11 +49,18 @@ class LocalPublisher:
         self.topic = topic
         self.dds = dds
         self.local: list[Callback] = []  #: the wired subscribers in this process
+        # a serialized message straight to rclpy's C publisher (the ``handle`` of an rclpy
+        # Publisher): what Publisher.publish does for bytes, without its per-call type
+        # checks and use count (1.0 of its 2.7 us); the nodes on the bus are destroyed by
+        # the thread that flushes it, never during a flush
+        handle = getattr(dds, "handle", None)
+        self._publish_raw = getattr(handle, "publish_raw", None) or dds.publish
 
     def publish(self, msg: Any) -> None:
         """Deliver ``msg`` to the local subscribers (in order, see the module docstring)
         and queue it for DDS."""
-        self.bus.outbox.append((self.dds, msg))
+        self.bus.outbox.append(
+            (self._publish_raw if type(msg) is bytes else self.dds.publish, msg))
         if self.local and self.bus.direct:
             self.bus.deliver(self.local, msg)
 
@@ -90,7 +97,7 @@ class LocalBus:
     def __init__(self) -> None:
         self.publishers: dict[str, list[LocalPublisher]] = {}
         self.subscriptions: list[LocalSubscription] = []
-        self.outbox: list[tuple[Any, Any]] = []  #: (DDS publisher, message), in order
+        self.outbox: list[tuple[Callback, Any]] = []  #: (DDS publish, message), in order
         self.wired = False
         self.direct = True  #: False within :meth:`remote_only`
         self._queue: deque[tuple[list[Callback], Any]] = deque()
@@ -164,8 +171,8 @@ class LocalBus:
         if not self.outbox:
             return 0
         out, self.outbox = self.outbox, []
-        for dds, msg in out:
-            dds.publish(msg)
+        for publish, msg in out:
+            publish(msg)
         return len(out)
 
 
