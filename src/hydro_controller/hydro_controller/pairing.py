@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 __all__ = ["COUNTERS", "OPEN_LOOP_UNIT", "Pair", "Pairing", "Verdict"]
 
@@ -49,8 +49,7 @@ class Verdict(enum.Enum):
     UNUSED = "unused"  #: an estimate in open loop, or before the first reference
 
 
-@dataclass(frozen=True)
-class Pair:
+class Pair(NamedTuple):
     """The inputs of one command.
 
     Attributes

@@ -35,6 +35,8 @@ __all__ = ["stamp_ns", "decode_joint_state", "decode_fluid_pressure", "JointStat
 _ORIGIN = 4  # alignment counts from the end of the encapsulation header
 _LITTLE_ENDIAN_IDS = (1, 3)  # encapsulation 00 01 / 00 03: CDR_LE, PL_CDR_LE (rmw on x86/ARM)
 _STAMP = struct.Struct("<iI")  # Header.stamp: int32 sec, uint32 nanosec
+_STAMP_AND_LENGTH = struct.Struct("<iII")  # ... and the frame_id's length (4-aligned)
+_TWO_DOUBLES = struct.Struct("<dd")
 
 
 class CdrError(ValueError):
@@ -159,13 +161,16 @@ def decode_joint_state(buf: bytes) -> tuple[int, list[str], tuple[float, ...],
 
 def decode_fluid_pressure(buf: bytes) -> tuple[int, float, float]:
     """(stamp [ns], fluid_pressure [Pa], variance) of a serialized FluidPressure."""
-    bo = _order(buf)
+    _order(buf)
     try:
-        _frame, pos = _string(buf, _ORIGIN + 8, bo)
-        pressure, variance = struct.unpack_from(bo + "dd", buf, _align(pos, 8))
+        sec, nanosec, n = _STAMP_AND_LENGTH.unpack_from(buf, _ORIGIN)  # then frame_id
+        pos = _ORIGIN + _STAMP_AND_LENGTH.size + n  # the frame_id's bytes are not read
+        if n == 0 or pos > len(buf):
+            raise CdrError("string runs past the end of the message")
+        pressure, variance = _TWO_DOUBLES.unpack_from(buf, _align(pos, 8))
     except struct.error:
         raise CdrError("FluidPressure runs past the end of the message") from None
-    return stamp_ns(buf), pressure, variance
+    return sec * NS_PER_S + nanosec, pressure, variance
 
 
 _CDR_LE = b"\x00\x01\x00\x00"  # encapsulation: CDR little endian, no options
