@@ -152,6 +152,14 @@ def test_was4_current_loop_conversion(current: float, volts: float) -> None:
     assert_allclose(loop_current_to_volts(current), volts, rtol=0, atol=1e-12)
 
 
+@settings(max_examples=200, deadline=None)
+@given(current=st.floats(-5.0, 30.0))
+def test_one_loop_reading_converts_as_an_array_of_them_bit_for_bit(current: float) -> None:
+    one = loop_current_to_volts(current)
+    assert type(one) is float
+    assert one == loop_current_to_volts(np.array([current]))[0]
+
+
 def _edit(path: list[str], value: object) -> dict:
     data = copy.deepcopy(_shipped())
     node = data

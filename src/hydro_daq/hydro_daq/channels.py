@@ -36,6 +36,7 @@ from __future__ import annotations
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any, ClassVar, TypeVar
 
@@ -424,14 +425,14 @@ class ChannelMap:
             raise _err(where, [lo, hi], f"within the card range [{c_lo:g}, {c_hi:g}] V")
 
     # ------------------------------------------------------------------ look-ups
-    @property
+    @cached_property
     def input_names(self) -> tuple[str, ...]:
-        """Analog input signal names, in sample order."""
+        """Analog input signal names, in sample order (read every sample: worked out once)."""
         return tuple(c.name for c in self.inputs)
 
-    @property
+    @cached_property
     def output_names(self) -> tuple[str, ...]:
-        """Analog output signal names, in write order."""
+        """Analog output signal names, in write order (worked out once)."""
         return tuple(c.name for c in self.outputs)
 
     @property
