@@ -232,11 +232,11 @@ def _bag(path: Path) -> dict[str, list[bytes]]:
     return out
 
 
-def _launch(tmp_path: Path, name: str, **kw: Any):
+def _launch(tmp_path: Path, name: str, *, duration: float = 1.0, **kw: Any):
     from hydro_analysis.runconfig import run_config
     from hydro_experiments.launch import launch
 
-    config = run_config(mode="pump", reference="step", duration=1.0, seed=3)
+    config = run_config(mode="pump", reference="step", duration=duration, seed=3)
     result = launch(config, record=tmp_path / f"{name}_bag", workdir=tmp_path / name, **kw)
     assert result.ok, result.message
     return result, _bag(tmp_path / f"{name}_bag")
@@ -251,7 +251,12 @@ def watched(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     tmp = tmp_path_factory.mktemp("watched")
     client = Client(tmp / "run" / FOXGLOVE_PORT_FILE)
     with lease_domain() as lease:
-        result, bag = _launch(tmp, "run", foxglove=0, env=local_env(lease.domain))
+        # 3 s of samples (about 1 s of lockstep with the recorder): the plant waits for the
+        # live view's rod-position subscription only; its best-effort, volatile subscription
+        # of the controller's command may match later (discovery took 1-2 s on a loaded
+        # 2-core machine), and a 1 s run once ended before it did
+        result, bag = _launch(tmp, "run", duration=3.0, foxglove=0,
+                              env=local_env(lease.domain))
     client.join()
     return {"client": client, "result": result, "bag": bag}
 

@@ -80,7 +80,9 @@ def test_controller_in_its_own_process_beside_a_composed_graph_equals_the_offlin
     config, result, graph = _run(tmp_path, "run", mode="pump", reference="chirp",
                                  duration=2.0, seed=11, composed=True, alone=("controller",))
     assert set(result.exit_codes) == {"graph", "controller", "recorder"}
-    assert result.plant_stats["stale_commands"] == 0
+    # a resent sample (the controller's process stalled 0.5 s on a loaded machine) can be
+    # answered twice, the second answer stale; a command taken twice would be thousands
+    assert result.plant_stats["stale_commands"] <= result.plant_stats["resends"]
     assert result.plant_stats["future_commands"] == 0
     _assert_equals_offline(config, result, graph)
 
