@@ -127,11 +127,11 @@ def loop_current_to_volts(current_mA: ArrayLike, *, loop_mA: tuple[float, float]
 
     Not clipped: below 4 mA the output goes below 0 V (0 mA -> -2.5 V).
     """
-    if isinstance(current_mA, float):  # one reading (the 1 kHz loop): no numpy per call
-        return (out_V[0] + (current_mA - loop_mA[0]) * (out_V[1] - out_V[0])
-                / (loop_mA[1] - loop_mA[0]))
-    i = np.asarray(current_mA, dtype=np.float64)
+    one = isinstance(current_mA, float)  # one reading (the 1 kHz loop): no numpy per call
+    i = current_mA if one else np.asarray(current_mA, dtype=np.float64)
     v = out_V[0] + (i - loop_mA[0]) * (out_V[1] - out_V[0]) / (loop_mA[1] - loop_mA[0])
+    if one:
+        return v
     return float(v) if v.ndim == 0 else v
 
 

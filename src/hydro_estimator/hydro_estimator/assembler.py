@@ -49,9 +49,8 @@ COUNTERS = ("samples", "stale_samples", "duplicate_channels", "incomplete_sample
 
 
 def _finite(command: Any) -> bool:
-    """Every value of a command (a float or a sequence of them) finite; plain Python:
-    0.1 us for a spool command, 1.3 us for two pump speeds, where
-    ``np.all(np.isfinite(...))`` takes 4.6 and 3.1 us."""
+    """Every value of a command (a float or a sequence of them) finite; plain Python,
+    which on one or two values is several times faster than ``np.all(np.isfinite())``."""
     if isinstance(command, (float, int)):
         return math.isfinite(command)
     return all(math.isfinite(v) for v in command)

@@ -121,7 +121,7 @@ def _channel_columns(mode: str, closed: bool, reference: Array, states: Array,
                      readings: Array, estimates: Array, commands: Array, area_b: float
                      ) -> dict[str, Array]:
     """Every channel of the drive (:func:`hydro_msgs_py.channels.channels_for`) in the
-    models' thesis units, cut from the loop's rows; NaN where a run has none."""
+    models' thesis units, cut from the loop's rows (the reference of the other loop NaN)."""
     n = states.shape[0]
     est = {name: estimates[:, i] for i, name in enumerate(Estimate._fields)}
     rec = {"x": states[:, 0], "v": states[:, 1], "p_a": states[:, 2], "p_b": states[:, 3],
@@ -139,7 +139,7 @@ def _channel_columns(mode: str, closed: bool, reference: Array, states: Array,
     else:
         rec.update(spool=states[:, 5], spool_meas=readings[:, 4],  # model state 5, aux0 [V]
                    u=commands[:, 0], p_s=states[:, 4], p_s_meas=readings[:, 3])
-    return {c.name: rec.get(c.name, np.full(n, np.nan)) for c in channels_for(mode)}
+    return {c.name: rec[c.name] for c in channels_for(mode)}
 
 
 def _meta(config: RunConfig, estimator: Any, law: Any) -> dict[str, Any]:

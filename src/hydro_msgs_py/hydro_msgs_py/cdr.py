@@ -225,7 +225,6 @@ class JointStateEncoder(_Template):
             self._arrays.append((struct.Struct(f"<{n}d"), len(buf)))
             buf += bytes(8 * n)
         super().__init__(buf)
-        self._lengths = (n_position, n_velocity, n_effort)
 
     def encode(self, ns: int, position: Sequence[float] = (), velocity: Sequence[float] = (),
                effort: Sequence[float] = ()) -> bytes:
@@ -234,12 +233,11 @@ class JointStateEncoder(_Template):
         buf = self.buf
         _STAMP.pack_into(buf, _ORIGIN, ns // NS_PER_S, ns % NS_PER_S)
         (fp, op), (fv, ov), (fe, oe) = self._arrays
-        n_p, n_v, n_e = self._lengths
-        if n_p:
+        if fp.size:
             fp.pack_into(buf, op, *position)
-        if n_v:
+        if fv.size:
             fv.pack_into(buf, ov, *velocity)
-        if n_e:
+        if fe.size:
             fe.pack_into(buf, oe, *effort)
         return bytes(buf)
 

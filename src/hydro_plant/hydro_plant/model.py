@@ -447,8 +447,8 @@ def unpack_coefficients(a: Array) -> ModelCoefficients:
 @njit(cache=True)
 def rig_step_packed(X: Array, U: Array, packed: Array, dt: float, substeps: int,
                     work: Array) -> None:
-    """:func:`rig_step` with the coefficients packed (:func:`pack_coefficients`); the
-    same result, 1.7-2.4 us a call instead of 5.1-5.8 (``hydro bench``'s plant step)."""
+    """:func:`rig_step` with the coefficients packed (:func:`pack_coefficients`): the
+    same result, without typing the named tuple at each call."""
     rig_step(X, U, unpack_coefficients(packed), dt, substeps, work)
 
 

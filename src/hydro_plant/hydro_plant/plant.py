@@ -92,8 +92,7 @@ class Plant:
         self.params = params
         self.mode = mode
         self.dt = float(dt)
-        self.coeffs = model_coefficients(params, mode)
-        self.substeps = stable_substeps(self.coeffs, self.dt)
+        self._use(model_coefficients(params, mode))
         # the second-order servomotor loop (6.3) adds the speeds' rates (state_columns)
         columns = max([state_columns(self.coeffs),
                        *(state_columns(c) for _, c in self._changed_coefficients(changes))])
@@ -105,7 +104,6 @@ class Plant:
         self._work = make_workspace(1, columns)
         # compile (or load from numba's cache) now, not at the first sample: that took
         # 0.25-0.5 s, in a lockstep DAQ bridge with its lock held (the watchdog waited)
-        self._packed = pack_coefficients(self.coeffs)
         rig_step_packed(self._X.copy(), self._U.copy(), self._packed, self.dt, self.substeps,
                         make_workspace(1, columns))
         self.time = 0.0
@@ -143,7 +141,11 @@ class Plant:
 
     def _apply_change(self) -> None:
         """Switch to the coefficients of the change due at this sample."""
-        _, coeffs = self._pending.pop()
+        self._use(self._pending.pop()[1])
+
+    def _use(self, coeffs: ModelCoefficients) -> None:
+        """Step with ``coeffs`` from now on (packed for the compiled step, and its RK4
+        sub-steps)."""
         self.coeffs = coeffs
         self._packed = pack_coefficients(coeffs)
         self.substeps = stable_substeps(coeffs, self.dt)
