@@ -41,6 +41,22 @@ def test_a_loop_on_time_spins_the_executor_until_the_sample_is_due() -> None:
     assert s.flushes == 0  # spin_once flushes (run_nodes' wrapper)
 
 
+def test_a_quiet_loop_sleeps_and_spins_the_executor_every_5_ms_without_blocking_in_it() -> None:
+    loop, s = _loop(), Spins()
+    wait = loop.spinning_wait(s.spin_once, lambda: False, housekeeping=s.housekeeping,
+                              flush=s.flush, quiet=True)
+    start = time.monotonic_ns()
+    for k in range(1, 21):  # 20 samples on time, 1 ms apart
+        due = time.time_ns() + PERIOD_NS
+        wait(due)
+        assert time.time_ns() >= due
+    elapsed_ms = (time.monotonic_ns() - start) / PERIOD_NS
+    spins = len(s.timeouts)
+    assert s.timeouts == [0.0] * spins  # the executor never blocks the loop
+    assert 1 <= spins <= elapsed_ms / 5 + 1
+    assert s.flushes >= 20 - spins  # the sample's publications go out before it sleeps
+
+
 def test_a_loop_behind_flushes_and_spins_the_executor_every_5_ms_only() -> None:
     loop, s = _loop(), Spins()
     wait = loop.spinning_wait(s.spin_once, lambda: False, housekeeping=s.housekeeping,

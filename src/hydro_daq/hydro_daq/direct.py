@@ -116,7 +116,8 @@ class DirectLoop:
         loop.run_realtime(delay_s=0.0 if paced else 0.2, wait_until=loop.spinning_wait(
             spin_once, lambda: stopped() or loop.stop_event.is_set(),
             housekeeping=lambda: self._slack(loop), ready=ready if paced else None,
-            flush=bus.flush if bus is not None else _nothing))
+            flush=bus.flush if bus is not None else _nothing,
+            quiet=bus is not None and not bus.dds_inputs()))
 
     def _slack(self, loop: SampleLoop) -> bool:
         """Realtime, the sample's command is in: count the command topic's publishers

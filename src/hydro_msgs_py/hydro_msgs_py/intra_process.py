@@ -138,6 +138,10 @@ class LocalBus:
         """The topics delivered by direct calls."""
         return sorted(t for t, pubs in self.publishers.items() if any(p.local for p in pubs))
 
+    def dds_inputs(self) -> list[str]:
+        """The topics of the inputs fed by DDS (published in another process)."""
+        return sorted(sub.topic for sub in self.subscriptions if sub.dds is not None)
+
     def deliver(self, callbacks: list[Callback], msg: Any) -> None:
         """Call ``callbacks`` with ``msg``, after what is already queued (FIFO)."""
         self._queue.append((callbacks, msg))

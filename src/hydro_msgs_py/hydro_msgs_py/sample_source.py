@@ -372,8 +372,8 @@ class SampleLoop:
 
     def spinning_wait(self, spin_once: SpinOnce, stopped: Callable[[], bool], *,
                       housekeeping: Callable[[], bool], flush: Callable[[], Any] = _nothing,
-                      poll: bool = False, ready: Callable[[], bool] | None = None
-                      ) -> Callable[[int], None]:
+                      poll: bool = False, ready: Callable[[], bool] | None = None,
+                      quiet: bool = False) -> Callable[[int], None]:
         """A ``wait_until`` for :meth:`run_realtime` in the executor's thread: the graph's
         callbacks run (``spin_once``) while the loop waits for the next sample, and once
         the sample's command is in and ``HOUSEKEEPING_SLACK_NS`` are left, the queued
@@ -383,6 +383,11 @@ class SampleLoop:
         it says so (a card's hardware-timed sample, *available then read*), not at its
         time on the wall clock: the executor is spun in slices of at most
         ``READY_SLICE_S`` until then, expecting it a period after the previous one.
+        ``quiet``: no input of the loop comes through the executor (every one is a direct
+        call of the fast path), so the loop sleeps instead of blocking in the executor
+        (9 against 28 us of CPU for a 0.7 ms wait of the events executor) after
+        ``flush`` ing, and lets the executor run one ready event (timers, services) once
+        every ``LOCKSTEP_SPIN_NS``, as a loop that is behind does.
 
         A loop that is behind (the next sample due at once) does not wait, but still
         spins the executor once and runs one housekeeping callback every
@@ -419,8 +424,14 @@ class SampleLoop:
                 if left > HOUSEKEEPING_SLACK_NS and self.answered() and housekeeping():
                     continue  # the sample's command is in: time for diagnostics
                 timeout = 0.0 if poll else max(0.0, left * 1e-9)
-                spin_once(timeout if ready is None else min(timeout, READY_SLICE_S))
-                spun[0] = time.monotonic_ns()
+                if ready is not None:
+                    timeout = min(timeout, READY_SLICE_S)
+                if quiet and timeout > 0.0 and time.monotonic_ns() - spun[0] < LOCKSTEP_SPIN_NS:
+                    flush()
+                    time.sleep(timeout)
+                else:
+                    spin_once(0.0 if quiet else timeout)
+                    spun[0] = time.monotonic_ns()
                 waited = True
             self.stop_event.set()
 

@@ -218,7 +218,8 @@ class PlantNode(Node):
         loop, bus = self.loop, intra_process.current()
         loop.run_realtime(wait_until=loop.spinning_wait(
             spin_once, stopped, housekeeping=run_housekeeping,
-            flush=bus.flush if bus is not None else _nothing, poll=self.realtime_loop == "poll"))
+            flush=bus.flush if bus is not None else _nothing, poll=self.realtime_loop == "poll",
+            quiet=bus is not None and not bus.dds_inputs()))
 
     def stats(self, recent: int = 0) -> dict[str, Any]:
         out = {"mode": self.mode, **self.loop.stats(recent)}
