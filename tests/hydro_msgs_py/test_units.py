@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hydro_msgs_py import units
+from hydro_msgs_py.interface import Messages
 
 
 def test_rpm_to_rev_s_of_the_data_sheet_speeds() -> None:
@@ -34,3 +37,22 @@ def test_rad_s_and_rev_s_divide_and_multiply_by_two_pi() -> None:
     w = np.random.default_rng(8).uniform(-400.0, 400.0, 10_000)  # [rad/s]
     assert np.array_equal(units.rad_s_to_rev_s(w), w / (2 * np.pi))
     assert np.array_equal(units.rev_s_to_rad_s(w), w * (2 * np.pi))
+
+
+_VALUES = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=300, deadline=None)
+@given(x=_VALUES, v=_VALUES, p=_VALUES, load=_VALUES)
+def test_the_wire_trips_are_the_messages_trips_bit_for_bit(x: float, v: float, p: float,
+                                                           load: float) -> None:
+    # ``hydro simulate`` applies Wire where the graph encodes and decodes a message; the
+    # two agree bit for bit or a lockstep graph drifts from the offline simulator
+    area_b = 1963.4954084936207  # mm^2, a 50 mm bore's
+    msgs, wire, ns = Messages(area_b_mm2=area_b), units.Wire, 123_000_000
+    assert msgs.read_rod_position(msgs.rod_position(ns, x)) == wire.length_mm(x)
+    assert msgs.read_pressure(msgs.pressure(ns, p, key="chamber_a")) == wire.pressure_mpa(p)
+    assert msgs.read_pump_speeds(msgs.pump_speeds(ns, x, v)) == (wire.speed_rev_s(x),
+                                                                 wire.speed_rev_s(v))
+    assert msgs.read_estimate(msgs.estimate(ns, x, v, load)) == (
+        wire.length_mm(x), wire.length_mm(v), wire.load_pressure_mpa(load, area_b))

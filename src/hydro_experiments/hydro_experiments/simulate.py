@@ -78,7 +78,7 @@ def simulate(config: RunConfig, *, progress: bool | None = None) -> dict[str, An
     # per sample, whole rows (one store each); the channels are cut from them after the loop
     states = np.empty((n, N_STATES))  # the model state, thesis units (mm, MPa, rev/s, V)
     readings = np.empty((n, 6))  # the sensor model's channels
-    estimates = np.empty((n, len(Estimate._fields)))
+    estimates: list[Estimate] = []  # named tuples: an append, not a row's conversion
     commands = np.empty((n, 2 if pump else 1))
     u_prev: Any = np.zeros(2) if pump else 0.0
     show = sys.stderr.isatty() if progress is None else progress
@@ -97,7 +97,7 @@ def simulate(config: RunConfig, *, progress: bool | None = None) -> dict[str, An
         z_wire[1] = pressure_mpa(z[1])
         z_wire[2] = pressure_mpa(z[2])
         est = estimator.step(z_wire, u_prev)
-        estimates[k] = est
+        estimates.append(est)
         command = law.command(wire_ref(x_ref), length_mm(est.x), length_mm(est.v),
                               load_pressure_mpa(est.p_load, area_b))
         if pump:
@@ -108,8 +108,9 @@ def simulate(config: RunConfig, *, progress: bool | None = None) -> dict[str, An
             u_prev = float(command)
             commands[k, 0] = u_prev
             plant.step((u_prev,))
-    rec = _channel_columns(mode, closed, reference, states, readings, estimates, commands,
-                           area_b)
+    rec = _channel_columns(mode, closed, reference, states, readings,
+                           np.array(estimates, dtype=float).reshape(n, len(Estimate._fields)),
+                           commands, area_b)
     out: dict[str, Any] = {"t": t}
     for c in channels_for(mode):
         out[c.name] = rec[c.name] * model_scale(c)

@@ -99,6 +99,7 @@ class Plant:
         self._X = np.zeros((1, columns))
         self._X[0, :N_STATES] = initial_state(params, self.coeffs, position=position,
                                               p_sum=p_sum)
+        self._state = self._X[0, :N_STATES]  # the state's view, made once (read every sample)
         self._U = np.zeros(2)
         self._U[1] = self.coeffs.supply_speed if mode == "valve" else 0.0
         self._work = make_workspace(1, columns)
@@ -118,7 +119,7 @@ class Plant:
 
     @property
     def state(self) -> Array:
-        return self._X[0, :N_STATES]
+        return self._state
 
     def set_state(self, state: Array) -> None:
         """Replace the state (e.g. to start a run elsewhere; the servomotors' speed rates,
