@@ -86,8 +86,11 @@ def header_stamp(buf: bytes) -> tuple[int, int]:
 
 
 def stamp_ns(buf: bytes) -> int:
-    """The header stamp [ns] of a serialized message whose first field is a Header."""
-    sec, nanosec = header_stamp(buf)
+    """The header stamp [ns] of a serialized message whose first field is a Header
+    (:func:`header_stamp` in one frame: it is read for every message of the 1 kHz path)."""
+    if len(buf) < 12 or buf[0] != 0 or buf[1] not in _LITTLE_ENDIAN_IDS:
+        header_stamp(buf)  # raises the reason
+    sec, nanosec = _STAMP.unpack_from(buf, _ORIGIN)
     return sec * NS_PER_S + nanosec
 
 
@@ -153,7 +156,9 @@ def _layout(buf: bytes) -> _Layout:
 def decode_joint_state(buf: bytes) -> tuple[int, list[str], tuple[float, ...],
                                             tuple[float, ...], tuple[float, ...]]:
     """(stamp [ns], names, position, velocity, effort) of a serialized JointState."""
-    layout = _layout(buf)
+    layout = _LAYOUTS.get(len(buf))
+    if layout is None or not layout.matches(buf):
+        layout = _layout(buf)
     (fp, op), (fv, ov), (fe, oe) = layout.unpack
     return (stamp_ns(buf), layout.names, fp.unpack_from(buf, op), fv.unpack_from(buf, ov),
             fe.unpack_from(buf, oe))

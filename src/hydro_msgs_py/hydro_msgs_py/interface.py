@@ -167,7 +167,7 @@ def to_stamp(ns: int) -> Time:
 
 def message_stamp_ns(msg: Any) -> int:
     """The header stamp [ns] of a data message, typed or serialized (``bytes``)."""
-    if isinstance(msg, bytes):
+    if type(msg) is bytes:
         return cdr.stamp_ns(msg)
     return stamp_ns(msg.header.stamp)
 
@@ -245,7 +245,7 @@ class Messages:
         self._pressure_variance = pressure_variance_mpa2 * PA_PER_MPA ** 2
         self._clock = Clock()
         self._pressures: dict[str, cdr.FluidPressureEncoder] = {}
-        self._joints: dict[tuple[Any, ...], cdr.JointStateEncoder] = {}
+        self._joints: dict[Any, cdr.JointStateEncoder] = {}
 
     # ---------------------------------------------------------------- builders
     def clock(self, ns: int) -> Clock:
@@ -253,21 +253,20 @@ class Messages:
         c.sec, c.nanosec = divmod(ns, NS_PER_S)
         return self._clock
 
-    def _joint_state(self, key: str, ns: int, names: Sequence[str], position: Sequence[float] = (),
-                     velocity: Sequence[float] = (), effort: Sequence[float] = ()) -> bytes:
-        """The serialized JointState of builder ``key`` (one encoder per builder, names
-        and array lengths)."""
-        layout = (key, tuple(names), len(position), len(velocity), len(effort))
-        enc = self._joints.get(layout)
+    def _encoder(self, key: Any, names: Sequence[str], n_position: int = 0,
+                 n_velocity: int = 0, n_effort: int = 0) -> cdr.JointStateEncoder:
+        """The JointState encoder of ``key``: a builder's name when its names and array
+        lengths are fixed (looked up once a message), else the whole layout."""
+        enc = self._joints.get(key)
         if enc is None:
-            enc = self._joints[layout] = cdr.JointStateEncoder(
-                names, FRAME_ID, n_position=len(position), n_velocity=len(velocity),
-                n_effort=len(effort))
-        return enc.encode(ns, position, velocity, effort)
+            enc = self._joints[key] = cdr.JointStateEncoder(
+                names, FRAME_ID, n_position=n_position, n_velocity=n_velocity,
+                n_effort=n_effort)
+        return enc
 
     def rod_position(self, ns: int, x_mm: float) -> bytes:
         """Measured rod position [mm] -> JointState ``rod`` position [m]."""
-        return self._joint_state("rod", ns, (ROD,), position=[mm_to_m(float(x_mm))])
+        return self._encoder("rod", (ROD,), 1).encode(ns, (mm_to_m(float(x_mm)),))
 
     def pressure(self, ns: int, p_mpa: float, *, key: str = "") -> bytes:
         """Gauge pressure [MPa] -> FluidPressure, absolute [Pa] (variance in Pa^2).
@@ -282,25 +281,24 @@ class Messages:
 
     def pump_speeds(self, ns: int, n1: float, n2: float) -> bytes:
         """Pump speeds [rev/s] -> JointState ``pump_1``, ``pump_2`` velocity [rad/s]."""
-        return self._joint_state("pumps", ns, PUMP_JOINTS,
-                                 velocity=[rev_s_to_rad_s(float(n1)),
-                                           rev_s_to_rad_s(float(n2))])
+        return self._encoder("pumps", PUMP_JOINTS, 0, 2).encode(
+            ns, (), (rev_s_to_rad_s(float(n1)), rev_s_to_rad_s(float(n2))))
 
     def spool(self, ns: int, volts: float) -> bytes:
         """Spool command or position [V] -> JointState ``servo_valve`` position [V]."""
-        return self._joint_state("spool", ns, (VALVE_JOINT,), position=[float(volts)])
+        return self._encoder("spool", (VALVE_JOINT,), 1).encode(ns, (float(volts),))
 
     def reference(self, ns: int, value: float, unit: str) -> bytes:
         """Reference: x_ref [mm] -> ``rod`` position [m]; open loop [V] -> ``drive`` [V]."""
         if unit == "V":
-            return self._joint_state("drive", ns, (DRIVE,), position=[float(value)])
-        return self._joint_state("reference", ns, (ROD,), position=[mm_to_m(float(value))])
+            return self._encoder("drive", (DRIVE,), 1).encode(ns, (float(value),))
+        return self._encoder("reference", (ROD,), 1).encode(ns, (mm_to_m(float(value)),))
 
     def estimate(self, ns: int, x_mm: float, v_mm_s: float, p_load_mpa: float) -> bytes:
         """Estimate -> ``rod`` position [m], velocity [m/s], load force A_B p_L [N]."""
-        return self._joint_state("estimate", ns, (ROD,), position=[mm_to_m(float(x_mm))],
-                                 velocity=[mm_to_m(float(v_mm_s))],
-                                 effort=[float(p_load_mpa) * self.area_b])
+        return self._encoder("estimate", (ROD,), 1, 1, 1).encode(
+            ns, (mm_to_m(float(x_mm)),), (mm_to_m(float(v_mm_s)),),
+            (float(p_load_mpa) * self.area_b,))
 
     def sim_state(self, ns: int, mode: str, state: Sequence[float]) -> bytes:
         """Simulation truth from a model state row (``hydro_plant.model`` layout).
@@ -314,21 +312,19 @@ class Messages:
         x, v, pa, pb, ps, a0, a1 = np.asarray(state[:7], dtype=float).tolist()
         force = self.area_a * pa - self.area_b * pb
         if mode == "pump":
-            return self._joint_state(
-                "truth", ns, STATE_JOINTS_PUMP,
-                position=[x * M_PER_MM, nan, nan, nan, nan],
-                velocity=[v * M_PER_MM, nan, nan, a0 * RAD_S_PER_REV_S, a1 * RAD_S_PER_REV_S],
-                effort=[force, pa * PA_PER_MPA, pb * PA_PER_MPA, nan, nan])
-        return self._joint_state(
-            "truth", ns, STATE_JOINTS_VALVE,
-            position=[x * M_PER_MM, nan, nan, nan, a0],
-            velocity=[v * M_PER_MM, nan, nan, nan, a1],
-            effort=[force, pa * PA_PER_MPA, pb * PA_PER_MPA, ps * PA_PER_MPA, nan])
+            return self._encoder("truth_pump", STATE_JOINTS_PUMP, 5, 5, 5).encode(
+                ns, (x * M_PER_MM, nan, nan, nan, nan),
+                (v * M_PER_MM, nan, nan, a0 * RAD_S_PER_REV_S, a1 * RAD_S_PER_REV_S),
+                (force, pa * PA_PER_MPA, pb * PA_PER_MPA, nan, nan))
+        return self._encoder("truth_valve", STATE_JOINTS_VALVE, 5, 5, 5).encode(
+            ns, (x * M_PER_MM, nan, nan, nan, a0), (v * M_PER_MM, nan, nan, nan, a1),
+            (force, pa * PA_PER_MPA, pb * PA_PER_MPA, ps * PA_PER_MPA, nan))
 
     def daq_outputs(self, ns: int, names: Sequence[str], volts: Sequence[float]) -> bytes:
         """What the DAQ bridge wrote to the card: one joint per output signal, position =
         the volts [V] (the enable lines as a joint ``enable``, 1.0 = enabled)."""
-        return self._joint_state("daq_outputs", ns, names, position=[float(v) for v in volts])
+        enc = self._encoder(("daq_outputs", tuple(names), len(volts)), names, len(volts))
+        return enc.encode(ns, [float(v) for v in volts])
 
     # ---------------------------------------------------------------- readers
     # (each takes a typed message or its serialized bytes)
