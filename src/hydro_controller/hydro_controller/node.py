@@ -128,11 +128,11 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------------ inputs
     def on_estimate(self, msg: bytes) -> None:
-        self.act(self.pairing.on_estimate(hi.message_stamp_ns(msg), self.msgs.read_estimate(msg)))
+        ns, x, v, p_load = self.msgs.stamped_estimate(msg)
+        self.act(self.pairing.on_estimate(ns, (x, v, p_load)))
 
     def on_reference(self, msg: bytes) -> None:
-        value, unit = self.msgs.read_reference(msg)
-        self.act(self.pairing.on_reference(hi.message_stamp_ns(msg), value, unit))
+        self.act(self.pairing.on_reference(*self.msgs.stamped_reference(msg)))
 
     def act(self, outcome: Pair | Verdict) -> None:
         """Compute the command of a pair, or resend the last command."""

@@ -147,11 +147,11 @@ class EstimatorNode(Node):
         read = self.msgs
         qos = hi.input_qos(p["clock"])
         inputs = ((JointState, hi.ROD_POSITION, lambda m: self.on_channel(
-                       m, 0, read.read_rod_position(m))),
+                       0, *read.stamped_rod_position(m))),
                   (FluidPressure, hi.PRESSURE_A, lambda m: self.on_channel(
-                      m, 1, read.read_pressure(m))),
+                      1, *read.stamped_pressure(m))),
                   (FluidPressure, hi.PRESSURE_B, lambda m: self.on_channel(
-                      m, 2, read.read_pressure(m))),
+                      2, *read.stamped_pressure(m))),
                   (JointState, hi.command_topic(self.mode), self.on_command))
         for msg_type, topic, callback in inputs:
             hi.subscribe_serialized(self, msg_type, topic, callback, qos, self.counts)
@@ -164,19 +164,19 @@ class EstimatorNode(Node):
         self.get_logger().info(f"{self.mode} {kind}, Q diag {q}")
 
     # ------------------------------------------------------------------ inputs
-    def on_channel(self, msg: bytes, channel: int, value: float) -> None:
-        verdict = self.assembler.add_channel(hi.message_stamp_ns(msg), channel, value)
+    def on_channel(self, channel: int, ns: int, value: float) -> None:
+        verdict = self.assembler.add_channel(ns, channel, value)
         if verdict is Verdict.RESEND:
             self.republish()  # the plant resent its sample: pass the resend on
         elif verdict is Verdict.ACCEPTED:
             self.process()
 
     def on_command(self, msg: bytes) -> None:
-        ns = hi.message_stamp_ns(msg)
         if self.mode == "pump":
-            command: Any = np.array(self.msgs.read_pump_speeds(msg))
+            ns, n1, n2 = self.msgs.stamped_pump_speeds(msg)
+            command: Any = np.array((n1, n2))
         else:
-            command = self.msgs.read_spool(msg)
+            ns, command = self.msgs.stamped_spool(msg)
         if self.assembler.add_command(ns, command) is Verdict.ACCEPTED and self.lockstep:
             self.process()
 

@@ -109,7 +109,7 @@ __all__ = [
     "ESTIMATE_PRESSURE_A", "ESTIMATE_PRESSURE_B", "SIM_STATE", "DAQ_OUTPUTS", "DIAGNOSTICS",
     "CLOCK_PERIOD_NS", "REFERENCE_LEAD_NS", "duplicates_allowed", "HISTORY_DEPTH", "DATA_QOS", "INPUT_QOS", "SUBSCRIBE_QOS", "LATEST_QOS", "CLOCK_QOS", "DIAGNOSTICS_QOS", "input_qos", "FRAME_ID", "SAMPLE_PERIOD_NS",
     "TOPIC_TYPES", "topics_for_mode", "measurement_topics", "command_topic",
-    "stamp_ns", "message_stamp_ns", "joint_arrays", "dropping_malformed",
+    "stamp_ns", "message_stamp_ns", "joint_arrays", "stamped_joint_arrays", "dropping_malformed",
     "subscribe_serialized", "subscribe", "publisher", "to_stamp",
     "Messages", "diagnostics", "OK", "WARN", "ERROR",
 ]
@@ -175,10 +175,16 @@ def message_stamp_ns(msg: Any) -> int:
 def joint_arrays(msg: Any) -> tuple[Sequence[str], Sequence[float], Sequence[float],
                                      Sequence[float]]:
     """(names, position, velocity, effort) of a JointState, typed or serialized."""
-    if isinstance(msg, bytes):
-        _ns, names, p, v, e = cdr.decode_joint_state(msg)
-        return names, p, v, e
-    return msg.name, msg.position, msg.velocity, msg.effort
+    return stamped_joint_arrays(msg)[1:]
+
+
+def stamped_joint_arrays(msg: Any) -> tuple[int, Sequence[str], Sequence[float],
+                                            Sequence[float], Sequence[float]]:
+    """(stamp [ns], names, position, velocity, effort) of a JointState, typed or
+    serialized."""
+    if type(msg) is bytes:
+        return cdr.decode_joint_state(msg)
+    return stamp_ns(msg.header.stamp), msg.name, msg.position, msg.velocity, msg.effort
 
 
 def publisher(node: Any, msg_type: Any, topic: str, qos: QoSProfile) -> Any:
@@ -327,51 +333,81 @@ class Messages:
         return enc.encode(ns, [float(v) for v in volts])
 
     # ---------------------------------------------------------------- readers
-    # (each takes a typed message or its serialized bytes)
+    # (each takes a typed message or its serialized bytes; ``stamped_*``: with the header
+    # stamp [ns] first, the message decoded once)
     @staticmethod
-    def read_rod_position(msg: JointState | bytes) -> float:
-        """[mm] (NaN if the message does not carry the rod's position)."""
-        position = joint_arrays(msg)[1]
-        if len(position) < 1:
-            return math.nan
-        return m_to_mm(position[0])
+    def stamped_rod_position(msg: JointState | bytes) -> tuple[int, float]:
+        """(stamp, [mm]); NaN if the message does not carry the rod's position."""
+        ns, _names, position, _v, _e = stamped_joint_arrays(msg)
+        return ns, (m_to_mm(position[0]) if len(position) >= 1 else math.nan)
 
     @staticmethod
-    def read_pressure(msg: FluidPressure | bytes) -> float:
-        """Gauge [MPa] from an absolute FluidPressure."""
-        pa = cdr.decode_fluid_pressure(msg)[1] if isinstance(msg, bytes) else msg.fluid_pressure
-        return absolute_pa_to_gauge_mpa(pa)
+    def stamped_pressure(msg: FluidPressure | bytes) -> tuple[int, float]:
+        """(stamp, gauge [MPa]) from an absolute FluidPressure."""
+        if type(msg) is bytes:
+            ns, pa, _variance = cdr.decode_fluid_pressure(msg)
+            return ns, absolute_pa_to_gauge_mpa(pa)
+        return stamp_ns(msg.header.stamp), absolute_pa_to_gauge_mpa(msg.fluid_pressure)
 
     @staticmethod
-    def read_pump_speeds(msg: JointState | bytes) -> tuple[float, float]:
-        """[rev/s] of pump_1, pump_2 (NaN where missing)."""
-        v = joint_arrays(msg)[2]
+    def stamped_pump_speeds(msg: JointState | bytes) -> tuple[int, float, float]:
+        """(stamp, [rev/s] of pump_1, pump_2); NaN where missing."""
+        ns, _names, _p, v, _e = stamped_joint_arrays(msg)
         if len(v) < 2:
-            return math.nan, math.nan
-        return rad_s_to_rev_s(v[0]), rad_s_to_rev_s(v[1])
+            return ns, math.nan, math.nan
+        return ns, rad_s_to_rev_s(v[0]), rad_s_to_rev_s(v[1])
 
     @staticmethod
-    def read_spool(msg: JointState | bytes) -> float:
-        """[V] (NaN if missing)."""
-        position = joint_arrays(msg)[1]
-        return position[0] if len(position) >= 1 else math.nan
+    def stamped_spool(msg: JointState | bytes) -> tuple[int, float]:
+        """(stamp, [V]); NaN if missing."""
+        ns, _names, position, _v, _e = stamped_joint_arrays(msg)
+        return ns, (position[0] if len(position) >= 1 else math.nan)
 
     @staticmethod
-    def read_reference(msg: JointState | bytes) -> tuple[float, str]:
-        """(value, unit): x_ref [mm] for ``rod``, drive voltage [V] for ``drive``."""
-        names, position, _v, _e = joint_arrays(msg)
+    def stamped_reference(msg: JointState | bytes) -> tuple[int, float, str]:
+        """(stamp, value, unit): x_ref [mm] for ``rod``, drive voltage [V] for ``drive``."""
+        ns, names, position, _v, _e = stamped_joint_arrays(msg)
         if len(position) < 1 or len(names) < 1:
-            return math.nan, "mm"
+            return ns, math.nan, "mm"
         if names[0] == DRIVE:
-            return position[0], "V"
-        return m_to_mm(position[0]), "mm"
+            return ns, position[0], "V"
+        return ns, m_to_mm(position[0]), "mm"
+
+    def stamped_estimate(self, msg: JointState | bytes) -> tuple[int, float, float, float]:
+        """(stamp, x [mm], v [mm/s], p_load [MPa]); NaN where missing."""
+        ns, _names, position, velocity, effort = stamped_joint_arrays(msg)
+        if len(position) < 1 or len(velocity) < 1 or len(effort) < 1:
+            return ns, math.nan, math.nan, math.nan
+        return ns, m_to_mm(position[0]), m_to_mm(velocity[0]), effort[0] / self.area_b
+
+    @classmethod
+    def read_rod_position(cls, msg: JointState | bytes) -> float:
+        """[mm] (:meth:`stamped_rod_position` without the stamp)."""
+        return cls.stamped_rod_position(msg)[1]
+
+    @classmethod
+    def read_pressure(cls, msg: FluidPressure | bytes) -> float:
+        """Gauge [MPa] (:meth:`stamped_pressure` without the stamp)."""
+        return cls.stamped_pressure(msg)[1]
+
+    @classmethod
+    def read_pump_speeds(cls, msg: JointState | bytes) -> tuple[float, float]:
+        """[rev/s] of pump_1, pump_2 (:meth:`stamped_pump_speeds` without the stamp)."""
+        return cls.stamped_pump_speeds(msg)[1:]
+
+    @classmethod
+    def read_spool(cls, msg: JointState | bytes) -> float:
+        """[V] (:meth:`stamped_spool` without the stamp)."""
+        return cls.stamped_spool(msg)[1]
+
+    @classmethod
+    def read_reference(cls, msg: JointState | bytes) -> tuple[float, str]:
+        """(value, unit) (:meth:`stamped_reference` without the stamp)."""
+        return cls.stamped_reference(msg)[1:]
 
     def read_estimate(self, msg: JointState | bytes) -> tuple[float, float, float]:
-        """(x [mm], v [mm/s], p_load [MPa]); NaN where missing."""
-        _names, position, velocity, effort = joint_arrays(msg)
-        if len(position) < 1 or len(velocity) < 1 or len(effort) < 1:
-            return math.nan, math.nan, math.nan
-        return (m_to_mm(position[0]), m_to_mm(velocity[0]), effort[0] / self.area_b)
+        """(x [mm], v [mm/s], p_load [MPa]) (:meth:`stamped_estimate` without the stamp)."""
+        return self.stamped_estimate(msg)[1:]
 
 
 def diagnostics(ns: int, name: str, level: bytes, message: str,

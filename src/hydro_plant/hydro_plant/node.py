@@ -95,13 +95,15 @@ def _nothing() -> None:
     """A flush with nothing to flush (no bus)."""
 
 
-def parse_command(msgs: hi.Messages, mode: str, msg: JointState | bytes) -> np.ndarray | None:
-    """A command message in model units ([n1, n2] rev/s or [u V, 0]); None if unusable."""
+def parse_command(msgs: hi.Messages, mode: str, msg: JointState | bytes
+                  ) -> tuple[int, np.ndarray | None]:
+    """(stamp [ns], a command message in model units: [n1, n2] rev/s or [u V, 0]; None if
+    unusable)."""
     if mode == "pump":
-        n1, n2 = msgs.read_pump_speeds(msg)
-        return np.array([n1, n2]) if math.isfinite(n1) and math.isfinite(n2) else None
-    u = msgs.read_spool(msg)
-    return np.array([u, 0.0]) if math.isfinite(u) else None
+        ns, n1, n2 = msgs.stamped_pump_speeds(msg)
+        return ns, (np.array([n1, n2]) if math.isfinite(n1) and math.isfinite(n2) else None)
+    ns, u = msgs.stamped_spool(msg)
+    return ns, (np.array([u, 0.0]) if math.isfinite(u) else None)
 
 
 class PlantNode(Node):
@@ -140,8 +142,7 @@ class PlantNode(Node):
                                defer_next=self.fast_path)
         self.sub_cmd = hi.subscribe_serialized(
             self, JointState, hi.command_topic(self.mode),
-            lambda m: self.loop.on_command(hi.message_stamp_ns(m),
-                                           parse_command(self.msgs, self.mode, m)),
+            lambda m: self.loop.on_command(*parse_command(self.msgs, self.mode, m)),
             hi.input_qos(p["clock"]), self.loop.counts)
         self.started = time.monotonic()
         self._thread: threading.Thread | None = None
