@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from hydro_experiments.composed_node import choose_delivery, parse_delivery
+from hydro_experiments.composed_node import choose_delivery, parse_delivery, publication_mode
 
 LOOP = ["hydro_plant.node", "hydro_estimator.node", "hydro_controller.node"]
 DAQ = ["hydro_daq.node", "hydro_estimator.node", "hydro_controller.node"]
@@ -48,3 +48,15 @@ def test_direct_delivery_with_two_sample_sources_is_refused(given) -> None:
 
 def test_two_sample_sources_are_left_to_dds_when_asked() -> None:
     assert choose_delivery("dds", ["hydro_plant.node", *DAQ]) == "dds"
+
+
+@pytest.mark.parametrize("delivery, modules, mode", [
+    ("direct", LOOP, "ASYNCHRONOUS"),  # every DDS publication is for an observer
+    ("direct", [*DAQ, "hydro_controller.reference_node"], "ASYNCHRONOUS"),
+    ("direct", ["hydro_plant.node", "hydro_estimator.node"], None),  # the controller's
+    ("direct", ["hydro_plant.node"], None),  # samples cross DDS on the critical path
+    ("dds", LOOP, None),  # every hop is a DDS write
+])
+def test_fast_dds_sends_from_its_own_thread_only_where_the_process_holds_the_whole_loop(
+        delivery, modules, mode) -> None:
+    assert publication_mode(delivery, modules) == mode

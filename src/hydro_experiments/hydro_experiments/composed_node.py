@@ -26,6 +26,14 @@ changes:
   the reader's callback without waking another process (10-20 us a hop, against 70-80
   us between processes on 2 cores).
 
+On the fast path of a process that holds the whole loop (a source, the estimator and
+the controller), the DDS publications are for observers only, and Fast DDS sends them
+from its own thread (``RMW_FASTRTPS_PUBLICATION_MODE=ASYNCHRONOUS``, unless the
+environment sets a mode): a write to a matched reader in another process (a recorder)
+cost the loop thread about 14 us synchronously, the loop's CPU per sample 317 against
+174-193 us in a recorded lockstep valve run. Where a node of the loop is in another
+process, its samples cross DDS on the critical path and the mode stays rmw's default.
+
 ``hydro bench`` measures the three ways. The run ends when any node ends it (the plant
 at the end of its run) or on SIGINT/SIGTERM; the exit status is the first non-zero one
 of the nodes.
@@ -34,18 +42,22 @@ of the nodes.
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
 from hydro_experiments.launch import NODES
 
-__all__ = ["main", "parse_node_args", "parse_delivery", "choose_delivery", "DELIVERIES"]
+__all__ = ["main", "parse_node_args", "parse_delivery", "choose_delivery", "publication_mode",
+           "DELIVERIES"]
 
 USAGE = ("usage: composed_node [--delivery direct|dds] NAME=MODULE [NAME=MODULE ...] "
          "--ros-args --params-file FILE")
 DELIVERIES = ("direct", "dds")  #: between the nodes of the process
 LOOP_SOURCES = ("hydro_plant.node", "hydro_daq.node")  #: sources whose loop drives the fast path
+LOOP_NODES = ("hydro_estimator.node", "hydro_controller.node")  #: ... and the rest of the loop
+PUBLICATION_MODE = "RMW_FASTRTPS_PUBLICATION_MODE"
 
 
 def parse_delivery(argv: Sequence[str]) -> tuple[str | None, list[str]]:
@@ -107,6 +119,15 @@ def choose_delivery(given: str | None, modules: Sequence[str]) -> str:
     return "direct" if sources else "dds"
 
 
+def publication_mode(delivery: str, modules: Sequence[str]) -> str | None:
+    """The Fast DDS publication mode of a process of ``modules``: ``ASYNCHRONOUS`` on the
+    fast path with the whole loop in the process (its DDS publications are off the
+    critical path), else ``None`` (rmw's default)."""
+    whole_loop = (any(m in LOOP_SOURCES for m in modules)
+                  and all(m in modules for m in LOOP_NODES))
+    return "ASYNCHRONOUS" if delivery == "direct" and whole_loop else None
+
+
 def _factory(name: str, module: str) -> Callable[[], Any]:
     cls = getattr(importlib.import_module(module), NODES[module][1])
     return lambda: cls(cli_args=["--ros-args", "-r", f"__node:={name}"])
@@ -120,10 +141,14 @@ def main(args: list[str] | None = None) -> int:
     try:
         given, argv = parse_delivery(argv)
         nodes, ros_args = parse_node_args(argv)
-        delivery = choose_delivery(given, [module for _name, module in nodes])
+        modules = [module for _name, module in nodes]
+        delivery = choose_delivery(given, modules)
     except ValueError as err:
         print(f"composed_node: error: {err}\n{USAGE}", file=sys.stderr, flush=True)
         return 2
+    mode = publication_mode(delivery, modules)
+    if mode is not None:  # read when rclpy's context is made (run_nodes)
+        os.environ.setdefault(PUBLICATION_MODE, mode)
     return run_nodes([_factory(name, module) for name, module in nodes],
                      ["composed_node", *ros_args], name="composed_node",
                      fast_path=delivery == "direct")
