@@ -102,6 +102,8 @@ class PumpKalmanFilter(StateFilter):
         self.health = FilterHealth()
         self._u = np.array([0.0, 0.0, 1.0])
         self._y, self._S = np.zeros(3), np.zeros((3, 3))  # the compiled update's y, S
+        # filterpy keeps y[:m], S[:m, :m] of an update with m channels: the views, made once
+        self._innovations = [(self._y[:m], self._S[:m, :m]) for m in range(4)]
         self.compiled = self.config.filter_backend == "compiled"
         if self.compiled:  # compile (or load from numba's cache) now, not at the first sample
             kf_step(np.zeros(4), self.P0.copy(), kf.F, kf.B, self._u, kf.H, kf.Q, kf.R,
@@ -127,7 +129,7 @@ class PumpKalmanFilter(StateFilter):
         if self.compiled:
             m, ok = kf_step(kf.x, kf.P, kf.F, kf.B, self._u, kf.H, kf.Q, kf.R, z, self._y,
                             self._S)
-            kf.y, kf.S = self._y[:m], self._S[:m, :m]  # as filterpy keeps them
+            kf.y, kf.S = self._innovations[m]
         else:
             m, ok = self._filterpy_step(z), None
         if self.health.count_update(m, len(z), ok):
