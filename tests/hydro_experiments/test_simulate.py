@@ -142,3 +142,40 @@ def test_bad_options_are_refused() -> None:
         run_config(mode="pump", reference="step", duration=-1.0)
     with pytest.raises(ParameterError, match="reference = 'ramp' is not allowed"):
         run_config(mode="pump", reference="ramp", duration=1.0)
+
+
+@pytest.mark.parametrize("mode, options", [
+    ("pump", {"reference": "chirp", "changes": ["0.7:oil.bulk_modulus_MPa=900"]}),
+    ("pump", {"reference": "step", "amplitude": 0.3}),  # past the stroke: clamped, saturated
+    ("pump", {"reference": "openloop"}),
+    ("valve", {"reference": "chirp", "dead_band": 0.05,
+               "changes": ["0.7:oil.bulk_modulus_MPa=900"]}),
+    ("valve", {"reference": "step", "amplitude": 0.3}),
+    ("valve", {"reference": "openloop"}),
+])
+def test_the_compiled_loop_is_the_python_loop_bit_for_bit(monkeypatch, mode: str,
+                                                          options: dict) -> None:
+    import hydro_experiments.simulate as sim
+
+    compiled = []
+    kernel = "pump_samples" if mode == "pump" else "valve_samples"
+    original = getattr(sim, kernel)
+
+    def counted(k: int, stop: int, *args: object) -> tuple:
+        out = original(k, stop, *args)
+        compiled.append(out[0] - k)
+        return out
+
+    monkeypatch.setattr(sim, kernel, counted)
+    config = run_config(mode=mode, duration=1.5, **options)
+    fast = simulate(config, progress=False)
+    slow = simulate(config, progress=False, compiled_loop=False)
+    assert sum(compiled) > 0.95 * config.steps  # the compiled calls ran almost every sample
+    for name, values in slow.items():
+        if name != "meta":
+            assert np.array_equal(fast[name], values, equal_nan=True), name
+    for key in ("law_status", "estimator_health"):
+        assert fast["meta"][key] == slow["meta"][key]
+    if options["reference"] == "step":
+        assert slow["meta"]["law_status"]["reference_clamped"] > 0
+        assert slow["meta"]["law_status"]["saturated"] > 0

@@ -43,7 +43,8 @@ from hydro_plant.errors import ParameterError
 from hydro_plant.linear import pump_offset_speeds
 from hydro_plant.params import RigParams
 
-__all__ = ["PumpLaw", "ValveLaw", "LawConfig", "LawStatus", "make_law"]
+__all__ = ["PumpLaw", "ValveLaw", "LawConfig", "LawStatus", "make_law", "pump_law_step",
+           "valve_law_step", "clamp_reference"]
 
 Array = NDArray[np.float64]
 LAWS = ("state_feedback", "proportional", "open_loop")
@@ -132,18 +133,73 @@ class LawStatus:
     reference_clamped: int = 0  #: position references held inside the stroke
 
 
-class _ReferenceLimits:
-    """Keeps position references inside the stroke (both laws)."""
+# A sample of each law is a plain function of floats (and flags) with no Python objects
+# in it: the law objects below call it, and the offline simulator's compiled loop
+# compiles the very same function (hydro_experiments.compiled_loop), so the two agree
+# bit for bit.
+def clamp_reference(reference: float, low: float, high: float) -> tuple[float, bool]:
+    """(the position reference held inside ``[low, high]`` [mm], whether it was moved)."""
+    if reference < low or reference > high:
+        return min(max(reference, low), high), True
+    return reference, False
 
-    def __init__(self, params: RigParams, config: LawConfig) -> None:
-        self.low = config.reference_margin
-        self.high = params.cylinder.stroke_mm - config.reference_margin
 
-    def clamp(self, reference: float, status: LawStatus) -> float:
-        if reference < self.low or reference > self.high:
-            status.reference_clamped += 1
-            return min(max(reference, self.low), self.high)
-        return reference
+def pump_law_step(reference: float, x: float, v: float, p_load: float, K0: float, K1: float,
+                  K2: float, low: float, high: float, p_static: float, n2_low: float,
+                  n2_high: float, gamma: float, n1o: float, n2o: float, open_loop: bool,
+                  volt_to_speed: float) -> tuple[float, float, bool, bool]:
+    """One sample of :class:`PumpLaw` (its attributes as arguments): ``(n1, n2`` total
+    speeds [rev/s], whether the reference was clamped, whether n2 saturated)."""
+    clamped = False
+    if open_loop:
+        n2 = reference * volt_to_speed
+    else:
+        reference, clamped = clamp_reference(reference, low, high)
+        n2 = -(K0 * (x - reference) + K1 * v + K2 * (p_load - p_static))  # (4.27)
+    saturated = False
+    if n2 < n2_low or n2 > n2_high or not math.isfinite(n2):
+        saturated = True
+        n2 = min(max(n2, n2_low), n2_high) if math.isfinite(n2) else 0.0
+    return (gamma - 1.0) * n2 + n1o, n2 + n2o, clamped, saturated  # (3.4) + (3.36), (3.32)
+
+
+def valve_law_step(reference: float, x: float, v: float, p_load: float, K_ext0: float,
+                   K_ext1: float, K_ext2: float, K_ret0: float, K_ret1: float, K_ret2: float,
+                   extending: bool, previous: float, dead_band: float, low: float, high: float,
+                   p_static: float, max_command: float, open_loop: bool
+                   ) -> tuple[float, bool, float, bool, bool, bool]:
+    """One sample of :class:`ValveLaw` (its attributes as arguments): ``(u`` [V], the gain
+    set in use and the previous command after it, whether the set switched, whether the
+    reference was clamped, whether u saturated)."""
+    switched = clamped = False
+    if open_loop:
+        u = reference
+    else:
+        db = dead_band
+        if extending and previous < -db:  # (4.69) with hysteresis
+            extending, switched = False, True
+        elif not extending and previous >= db:
+            extending, switched = True, True
+        reference, clamped = clamp_reference(reference, low, high)
+        e = x - reference
+        if extending:
+            u = -(K_ext0 * e + K_ext1 * v + K_ext2 * (p_load - p_static))
+        else:
+            u = -(K_ret0 * e + K_ret1 * v + K_ret2 * (p_load - p_static))
+        previous = u
+        if abs(u) < db:
+            u = 0.0
+    saturated = False
+    if not math.isfinite(u):
+        saturated, u = True, 0.0
+    elif abs(u) > max_command:
+        saturated, u = True, math.copysign(max_command, u)
+    return u, extending, previous, switched, clamped, saturated
+
+
+def _reference_limits(params: RigParams, config: LawConfig) -> tuple[float, float]:
+    """The position references' range [mm]: the stroke less the margin at each end."""
+    return config.reference_margin, params.cylinder.stroke_mm - config.reference_margin
 
 
 class PumpLaw:
@@ -174,8 +230,12 @@ class PumpLaw:
                            (self.max_speed - self.n1o) / (self.gamma - 1)))
         self._n2_range = (max(-self.max_speed - self.n2o, lo1), min(self.max_speed - self.n2o, hi1))
         self.status = LawStatus()
-        self.limits = _ReferenceLimits(params, config)
+        self.limits = _reference_limits(params, config)
         self.output = np.zeros(2)
+        # pump_law_step's arguments after the sample's four (floats, made once)
+        self.step_args = (*(float(k) for k in self.K), *self.limits, float(self.p_static),
+                          *self._n2_range, self.gamma, float(self.n1o), float(self.n2o),
+                          config.law == "open_loop", self.volt_to_speed)
 
     @classmethod
     def designed(cls, params: RigParams, config: LawConfig) -> PumpLaw:
@@ -210,18 +270,11 @@ class PumpLaw:
         """
         status = self.status
         status.steps += 1
-        if self.config.law == "open_loop":
-            n2 = reference * self.volt_to_speed
-        else:
-            K = self.K
-            reference = self.limits.clamp(reference, status)
-            n2 = -(K[0] * (x - reference) + K[1] * v + K[2] * (p_load - self.p_static))  # (4.27)
-        lo, hi = self._n2_range
-        if n2 < lo or n2 > hi or not math.isfinite(n2):
-            status.saturated += 1
-            n2 = min(max(n2, lo), hi) if math.isfinite(n2) else 0.0
-        self.output[0] = (self.gamma - 1.0) * n2 + self.n1o  # (3.4) + (3.36)
-        self.output[1] = n2 + self.n2o  # + (3.32)
+        n1, n2, clamped, saturated = pump_law_step(reference, x, v, p_load, *self.step_args)
+        status.reference_clamped += clamped
+        status.saturated += saturated
+        self.output[0] = n1
+        self.output[1] = n2
         return self.output
 
 
@@ -250,7 +303,11 @@ class ValveLaw:
         self.extending = True  # gain set in use; u_{-1} = 0 >= 0 selects K_ext
         self.previous = 0.0
         self.status = LawStatus()
-        self.limits = _ReferenceLimits(params, config)
+        self.limits = _reference_limits(params, config)
+        # valve_law_step's arguments: the gains, and after the state those made once
+        self.gains = (*(float(k) for k in self.K_ext), *(float(k) for k in self.K_ret))
+        self.step_args = (float(self.dead_band), *self.limits, float(self.p_static),
+                          float(self.max_command), config.law == "open_loop")
 
     @classmethod
     def designed(cls, params: RigParams, config: LawConfig) -> ValveLaw:
@@ -281,28 +338,12 @@ class ValveLaw:
         """Spool command [V]; arguments as :meth:`PumpLaw.command` (open loop: V)."""
         status = self.status
         status.steps += 1
-        if self.config.law == "open_loop":
-            u = reference
-        else:
-            db = self.dead_band
-            if self.extending and self.previous < -db:  # (4.69) with hysteresis
-                self.extending = False
-                status.switches += 1
-            elif not self.extending and self.previous >= db:
-                self.extending = True
-                status.switches += 1
-            K = self.K_ext if self.extending else self.K_ret
-            e = x - self.limits.clamp(reference, status)
-            u = -(K[0] * e + K[1] * v + K[2] * (p_load - self.p_static))
-            self.previous = u
-            if abs(u) < db:
-                u = 0.0
-        if not math.isfinite(u):
-            status.saturated += 1
-            u = 0.0
-        elif abs(u) > self.max_command:
-            status.saturated += 1
-            u = math.copysign(self.max_command, u)
+        u, self.extending, self.previous, switched, clamped, saturated = valve_law_step(
+            reference, x, v, p_load, *self.gains, self.extending, self.previous,
+            *self.step_args)
+        status.switches += switched
+        status.reference_clamped += clamped
+        status.saturated += saturated
         return u
 
 

@@ -174,6 +174,17 @@ class StateFilter:
     health: FilterHealth
     initialised: bool
 
+    def samples_before_check(self) -> int:
+        """Samples this filter steps before the one whose covariance check is due
+        (:meth:`FilterHealth.count_update`, every ``REPAIR_CHECK_EVERY`` steps): how far a
+        compiled loop may step it without the checks (:meth:`stepped` counts them)."""
+        return -(self.health.steps + 1) % REPAIR_CHECK_EVERY
+
+    def stepped(self, samples: int) -> None:
+        """A compiled loop stepped the filter ``samples`` samples, every channel used, the
+        covariance fine (no count but the steps')."""
+        self.health.steps += samples
+
     def initialise(self, z: Array, velocity: float = 0.0) -> None:
         """Start at the measurement ``z = [x, p_A, p_B]`` at rest."""
         self._holder.x = initial_state(z, velocity)

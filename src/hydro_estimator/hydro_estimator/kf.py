@@ -136,6 +136,21 @@ class PumpKalmanFilter(StateFilter):
             self.check(ok)
         return self.estimate()
 
+    def compiled_inputs(self, speeds: Array) -> tuple[Array, ...]:
+        """``kf_step``'s arrays, stepped in place (x, P, F, B, the input u, H, Q, R, and the
+        update's y and S, filterpy's ``y``, ``S`` of a full update): what a compiled loop
+        steps this filter with, ``u`` holding the pump ``speeds`` of the last sample (as
+        :meth:`step` takes them), then each sample's."""
+        kf = self.kf
+        self._u[0] = speeds[0]
+        self._u[1] = speeds[1]
+        return kf.x, kf.P, kf.F, kf.B, self._u, kf.H, kf.Q, kf.R, self._y, self._S
+
+    def stepped(self, samples: int) -> None:
+        super().stepped(samples)
+        if samples:
+            self.kf.y, self.kf.S = self._innovations[3]
+
     def _filterpy_step(self, z: Array) -> int:
         """Predict and update with filterpy; returns the number of channels used."""
         kf = self.kf

@@ -237,6 +237,18 @@ class ValveUnscentedKalmanFilter(_ValveFilterBase):
         self.y, self.S = self._innovations[m]
         return m, finite
 
+    def compiled_inputs(self) -> tuple[Any, ...]:
+        """``ukf_sample``'s arguments after the sample's command and z (x, P, Q, R, the
+        measured states, the packed constants, sigmas_f, the scratch space), stepped in
+        place: what a compiled loop steps this filter with."""
+        return (self.x, self.P, self.Q, self.R, MEASURED, self._constants, self.sigmas_f,
+                self._scratch)
+
+    def stepped(self, samples: int) -> None:
+        super().stepped(samples)
+        if samples:
+            self.y, self.S = self._innovations[len(MEASURED)]
+
     def compute_process_sigmas(self, dt: float, fx: Any = None, **fx_args: Any) -> None:
         """Sigma points of (x, P) through f[] (4.100), all in one call of the model."""
         sigmas = self.points_fn.sigma_points(self.x, self.P)

@@ -1,7 +1,10 @@
 """The offline closed loop: plant, sensors, estimator, control law and reference at 1 kHz.
 
-The same step functions the nodes call, in one Python loop, without ROS — the engine
-of tests, batch studies and benchmarks. Sample ``k`` (time ``t_k = k dt``):
+The same step functions the nodes call, in one loop, without ROS — the engine of tests,
+batch studies and benchmarks. Most samples run in compiled calls of the same kernels
+(:mod:`hydro_experiments.compiled_loop`); the first, each filter check, each coefficient
+change and anything out of the ordinary run here in Python, bit for bit the same.
+Sample ``k`` (time ``t_k = k dt``):
 
 1. the transducers read the plant state: ``z_k`` (plant node);
 2. the filter predicts with ``u_{k-1}`` and updates with ``z_k`` (estimator node; the
@@ -35,6 +38,7 @@ from hydro_analysis.runconfig import RunConfig
 from hydro_controller.laws import make_law
 from hydro_estimator import make_estimator
 from hydro_estimator.common import Estimate
+from hydro_experiments.compiled_loop import pump_samples, valve_samples
 from hydro_msgs_py.channels import channels_for, model_scale
 from hydro_msgs_py.units import Wire
 from hydro_plant.model import N_STATES
@@ -47,13 +51,18 @@ __all__ = ["simulate", "save", "load"]
 Array = NDArray[np.float64]
 
 
-def simulate(config: RunConfig, *, progress: bool | None = None) -> dict[str, Any]:
+def simulate(config: RunConfig, *, progress: bool | None = None,
+             compiled_loop: bool = True) -> dict[str, Any]:
     """Run the loop for ``config.duration`` and return the records (SI arrays + ``meta``).
 
     Parameters
     ----------
     progress
         Show a progress bar; default: when stderr is a terminal.
+    compiled_loop
+        Run the samples that need no Python in compiled calls
+        (:mod:`hydro_experiments.compiled_loop`; with the compiled filter backend); False:
+        every sample in Python, the reference the compiled loop is tested against.
 
     Returns
     -------
@@ -78,7 +87,7 @@ def simulate(config: RunConfig, *, progress: bool | None = None) -> dict[str, An
     # per sample, whole rows (one store each); the channels are cut from them after the loop
     states = np.empty((n, N_STATES))  # the model state, thesis units (mm, MPa, rev/s, V)
     readings = np.empty((n, 6))  # the sensor model's channels
-    estimates: list[Estimate] = []  # named tuples: an append, not a row's conversion
+    estimates = np.empty((n, len(Estimate._fields)))
     commands = np.empty((n, 2 if pump else 1))
     u_prev: Any = np.zeros(2) if pump else 0.0
     show = sys.stderr.isatty() if progress is None else progress
@@ -86,36 +95,86 @@ def simulate(config: RunConfig, *, progress: bool | None = None) -> dict[str, An
     length_mm, pressure_mpa, speed_rev_s = Wire.length_mm, Wire.pressure_mpa, Wire.speed_rev_s
     load_pressure_mpa = Wire.load_pressure_mpa
     area_b = params.cylinder.area_b_mm2
+    compiled = compiled_loop and config.estimator.filter_backend == "compiled"
+    records = (states, readings, estimates, commands)
     z_wire = np.zeros(3)
-    for k, x_ref in enumerate(tqdm(reference.tolist(), disable=not show, unit="sample",
-                                   unit_scale=True, mininterval=0.5, desc=f"simulate {mode}")):
-        state = plant.state
-        states[k] = state
-        z = sensors.measure(state)
-        readings[k] = z
-        z_wire[0] = length_mm(z[0])
-        z_wire[1] = pressure_mpa(z[1])
-        z_wire[2] = pressure_mpa(z[2])
-        est = estimator.step(z_wire, u_prev)
-        estimates.append(est)
-        command = law.command(wire_ref(x_ref), length_mm(est.x), length_mm(est.v),
-                              load_pressure_mpa(est.p_load, area_b))
-        if pump:
-            u_prev = np.array([speed_rev_s(command[0]), speed_rev_s(command[1])])
-            commands[k] = command
-            plant.step(u_prev)
-        else:
-            u_prev = float(command)
-            commands[k, 0] = u_prev
-            plant.step((u_prev,))
-    rec = _channel_columns(mode, closed, reference, states, readings,
-                           np.array(estimates, dtype=float).reshape(n, len(Estimate._fields)),
-                           commands, area_b)
+    k = 0
+    with tqdm(total=n, disable=not show, unit="sample", unit_scale=True, mininterval=0.5,
+              desc=f"simulate {mode}") as bar:
+        while k < n:
+            if compiled and estimator.initialised:
+                ran, u_prev = _compiled_samples(k, n, plant, sensors, estimator, law, reference,
+                                                closed, u_prev, records)
+                bar.update(ran - k)
+                k = ran
+                if k >= n:
+                    break
+            # the sample in Python: the first, and those the compiled loop leaves (the
+            # filter's checks, a coefficient change, non-finite channels)
+            state = plant.state
+            states[k] = state
+            z = sensors.measure(state)
+            readings[k] = z
+            z_wire[0] = length_mm(z[0])
+            z_wire[1] = pressure_mpa(z[1])
+            z_wire[2] = pressure_mpa(z[2])
+            est = estimator.step(z_wire, u_prev)
+            estimates[k] = est
+            command = law.command(wire_ref(reference[k]), length_mm(est.x), length_mm(est.v),
+                                  load_pressure_mpa(est.p_load, area_b))
+            if pump:
+                u_prev = np.array([speed_rev_s(command[0]), speed_rev_s(command[1])])
+                commands[k] = command
+                plant.step(u_prev)
+            else:
+                u_prev = float(command)
+                commands[k, 0] = u_prev
+                plant.step((u_prev,))
+            k += 1
+            bar.update(1)
+    rec = _channel_columns(mode, closed, reference, states, readings, estimates, commands,
+                           area_b)
     out: dict[str, Any] = {"t": t}
     for c in channels_for(mode):
         out[c.name] = rec[c.name] * model_scale(c)
     out["meta"] = _meta(config, estimator, law)
     return out
+
+
+def _compiled_samples(k: int, n: int, plant: Plant, sensors: SensorModel, estimator: Any,
+                      law: Any, reference: Array, closed: bool, u_prev: Any,
+                      records: tuple[Array, ...]) -> tuple[int, Any]:
+    """Samples from ``k`` on in one compiled call (:mod:`hydro_experiments.compiled_loop`),
+    up to the next that needs Python; ``(`` the first sample not run, its predecessor's
+    command as the Python loop keeps it ``)``."""
+    change = plant.next_change()
+    noise = sensors.noise_rows()
+    stop = min(n, k + estimator.samples_before_check(), k + noise.shape[0],
+               n if change is None else change)
+    if stop <= k:
+        return k, u_prev
+    plant_args = plant.compiled_inputs()
+    common = (reference, closed, plant.params.cylinder.area_b_mm2, estimator.gamma,
+              *plant_args, noise, sensors.resolution)
+    status = law.status
+    if plant.mode == "pump":
+        ran, clamped, saturated = pump_samples(
+            k, stop, *common, *estimator.compiled_inputs(u_prev), law.step_args, *records)
+        U = plant_args[1]
+        u_prev = np.array([U[0], U[1]]) if ran > k else u_prev
+    else:
+        ran, u_prev, law.extending, law.previous, switches, clamped, saturated = valve_samples(
+            k, stop, *common, *estimator.compiled_inputs(), float(u_prev), law.gains,
+            law.extending, law.previous, law.step_args, *records)
+        status.switches += switches
+    done = ran - k
+    status.steps += done
+    status.reference_clamped += clamped
+    status.saturated += saturated
+    plant.stepped(done)
+    sensors.skip(done)
+    estimator.stepped(done)
+    return ran, u_prev
 
 
 def _channel_columns(mode: str, closed: bool, reference: Array, states: Array,

@@ -6,6 +6,8 @@ voltage-level DAQ simulation, so all three give the same answer.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -138,6 +140,21 @@ class Plant:
             self._apply_change()
         rig_step_packed(self._X, self._U, self._packed, self.dt, self.substeps, self._work)
         self._steps += 1
+        self.time = self._steps * self.dt
+
+    def compiled_inputs(self) -> tuple[Any, ...]:
+        """``rig_step_packed``'s arguments, the arrays stepped in place: what a compiled loop
+        steps this plant with (:meth:`stepped` counts its samples), until
+        :meth:`next_change`."""
+        return self._X, self._U, self._packed, self.dt, self.substeps, self._work
+
+    def next_change(self) -> int | None:
+        """The sample (steps from the start) at which the coefficients change next."""
+        return self._pending[-1][0] if self._pending else None
+
+    def stepped(self, samples: int) -> None:
+        """A compiled loop advanced the plant ``samples`` samples."""
+        self._steps += samples
         self.time = self._steps * self.dt
 
     def _apply_change(self) -> None:

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from hydro_plant.params import RigParams
 
-__all__ = ["SensorModel", "quantise"]
+__all__ = ["SensorModel", "quantise", "read_channels"]
 
 Array = NDArray[np.float64]
 BLOCK = 1024  # noise samples drawn at once (same stream as one by one)
@@ -31,7 +31,7 @@ def quantise(value: Array | float, resolution: float) -> Array | float:
 
 
 @njit(cache=True)
-def _read(state: Array, noise: Array, resolution: Array, out: Array) -> None:
+def read_channels(state: Array, noise: Array, resolution: Array, out: Array) -> None:
     """Channels of a state row plus noise, rounded to the resolution (0: none)."""
     out[0] = state[0]
     out[1] = state[2]
@@ -82,8 +82,21 @@ class SensorModel:
         The returned array is reused by the next call; copy it to keep it.
         """
         if self._next >= self._noise.shape[0]:
-            self._noise = self._rng.standard_normal((BLOCK, 6)) * self.std
-            self._next = 0
-        _read(state, self._noise[self._next], self.resolution, self._out)
+            self.noise_rows()  # the next block
+        read_channels(state, self._noise[self._next], self.resolution, self._out)
         self._next += 1
         return self._out
+
+    def noise_rows(self) -> Array:
+        """The noise the next :meth:`measure` calls add, in order: the rows of the current
+        block not used yet (a new block when it is used up). A caller that reads the
+        channels itself (:func:`read_channels`, compiled) says how many rows it used
+        (:meth:`skip`)."""
+        if self._next >= self._noise.shape[0]:
+            self._noise = self._rng.standard_normal((BLOCK, 6)) * self.std
+            self._next = 0
+        return self._noise[self._next:]
+
+    def skip(self, rows: int) -> None:
+        """``rows`` rows of :meth:`noise_rows` were used."""
+        self._next += rows
