@@ -4,16 +4,20 @@ backend errors as trips, re-arming only with healthy measurements, fixed command
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Mapping
 
+import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hydro_daq.backends.base import DaqBackend, Sample
 from hydro_daq.backends.sim import SimBackend
 from hydro_daq.bridge import Bridge, BridgeConfig, SimFault, parse_sim_faults
 from hydro_daq.calibration import default_calibration
 from hydro_daq.channels import default_channel_map
-from hydro_daq.errors import DaqError, SafetyError
+from hydro_daq.errors import CalibrationError, DaqError, SafetyError
 from hydro_daq.safety import Reason, State, default_safety_config
 from hydro_plant.params import RigParams
 
@@ -206,3 +210,54 @@ def test_daq_check_refuses_a_bad_channel_map(tmp_path, capsys) -> None:
     bad.write_text("version: 1\ncircuit: pump\ndevice: Dev1\ninputs: {}\noutputs: {}\n")
     assert main(["daq", "check", "--channel-map", str(bad)]) == 2
     assert "needs signal 'position'" in capsys.readouterr().err
+
+
+class Reads(Recording):
+    """Reads the volts it is given."""
+
+    volts: Mapping[str, object] = {}
+
+    def read(self) -> Sample:
+        return Sample(0, 0, self.volts)
+
+
+_VOLT = st.floats(-12.0, 12.0) | st.sampled_from([math.nan, math.inf, 0.0, -0.0])
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from(["position", "pressure_a", "pressure_b", "pressure_s",
+                                           "pump1_speed", "pump2_speed"]),
+                          _VOLT, st.sampled_from([float, int, np.float64, np.float32])),
+                max_size=8))
+def test_the_bridge_converts_a_sample_as_the_calibration_does_bit_for_bit(
+        readings: list[tuple[str, float, type]]) -> None:
+    bridge = _bridge(Reads)
+    volts: dict[str, object] = {}
+    for name, v, kind in readings:
+        volts[name] = (int(v) if math.isfinite(v) else v) if kind is int else kind(v)
+    bridge.backend.volts = volts  # type: ignore[attr-defined]
+    _, units = bridge.read()
+    expected = {k: float(u) for k, u in bridge.config.calibration.to_units(volts).items()}
+    assert list(units) == list(expected)
+    assert [struct.pack("<d", u) for u in units.values()] == \
+        [struct.pack("<d", u) for u in expected.values()]
+
+
+def test_a_reading_of_an_uncalibrated_input_raises_as_the_calibration_does() -> None:
+    bridge = _bridge(Reads)
+    bridge.backend.volts = {"position": 1.0, "flow": 2.0}  # type: ignore[attr-defined]
+    with pytest.raises(CalibrationError, match="no calibration for channel 'flow'"):
+        bridge.read()
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(-60.0, 60.0), st.floats(-60.0, 60.0) | st.integers(-60, 60))
+def test_the_bridge_converts_its_outputs_as_the_calibration_does_bit_for_bit(
+        n1: float, n2: float) -> None:
+    bridge = _bridge()
+    outputs = {P1: n1, P2: n2}
+    volts = bridge._volts_of(outputs)
+    expected = {k: float(v) for k, v in bridge.config.calibration.to_volts(outputs).items()}
+    assert list(volts) == list(expected)
+    assert [struct.pack("<d", v) for v in volts.values()] == \
+        [struct.pack("<d", v) for v in expected.values()]

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import copy
+import math
+import struct
 
 import numpy as np
 import pytest
@@ -12,6 +14,8 @@ from numpy.testing import assert_allclose
 
 from hydro_daq.calibration import (
     ChannelCalibration,
+    _pwl_function,
+    _pwl_scalar,
     calibration_from_dict,
     calibration_to_dict,
     default_calibration,
@@ -19,6 +23,7 @@ from hydro_daq.calibration import (
     loop_current_to_volts,
     lsb_volts,
     quantise_volts,
+    quantiser,
 )
 from hydro_daq.errors import CalibrationError
 from hydro_plant.errors import HydroError
@@ -226,3 +231,52 @@ def test_scalar_and_array_conversions_agree(name: str) -> None:
                     rtol=0, atol=1e-12)
     assert_allclose([quantise_volts(float(v)) for v in volts], quantise_volts(volts),
                     rtol=0, atol=0)
+
+
+def _bits(x: float) -> bytes:
+    return struct.pack("<d", x)
+
+
+_READINGS = st.floats(-1e4, 1e4) | st.sampled_from([math.nan, math.inf, -math.inf, 0.0, -0.0])
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.floats(-100.0, 100.0), min_size=2, max_size=6, unique=True),
+       st.lists(st.floats(0.01, 50.0), min_size=5, max_size=5), st.booleans(),
+       st.lists(_READINGS, min_size=1, max_size=8))
+def test_a_table_s_one_float_function_is_its_search_bit_for_bit(
+        xs: list[float], steps: list[float], falling: bool, readings: list[float]) -> None:
+    xp = tuple(sorted(xs))
+    fp = [0.0]
+    for s in steps[:len(xp) - 1]:
+        fp.append(fp[-1] + (-s if falling else s))
+    fn = _pwl_function(xp, tuple(fp))
+    for x in readings:
+        assert _bits(fn(x)) == _bits(_pwl_scalar(x, xp, tuple(fp)))
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.sampled_from(sorted(load_calibration().channels)), st.lists(_READINGS, max_size=8))
+def test_a_channel_s_one_float_conversions_are_its_tables_bit_for_bit(
+        name: str, readings: list[float]) -> None:
+    cal = default_calibration()[name]
+    xp, fp = cal.values, cal.volts
+    if xp[0] > xp[-1]:
+        xp, fp = xp[::-1], fp[::-1]
+    for x in readings:
+        assert _bits(cal.units_of(x)) == _bits(_pwl_scalar(x, cal.volts, cal.values))
+        assert _bits(cal.to_units(x)) == _bits(cal.units_of(x))
+        assert _bits(cal.volts_of(x)) == _bits(_pwl_scalar(x, xp, fp))
+        assert _bits(cal.to_volts(x)) == _bits(cal.volts_of(x))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(-1e4, 1e4) | st.floats(-12.0, 12.0) | st.just(math.nan),
+       st.sampled_from([(12, (-10.0, 10.0)), (16, (-5.0, 5.0)), (8, (0.0, 10.0))]))
+def test_one_quantised_reading_is_an_array_s_bit_for_bit(volts: float, card: tuple) -> None:
+    bits, range_V = card
+    one = quantiser(bits=bits, range_V=range_V)(volts)
+    assert type(one) is float
+    assert _bits(one) == _bits(float(quantise_volts(np.array([volts]), bits=bits,
+                                                    range_V=range_V)[0]))
+    assert _bits(quantise_volts(volts, bits=bits, range_V=range_V)) == _bits(one)

@@ -216,6 +216,10 @@ class Bridge:
         self.volts: dict[str, float] = dict(self._safe_volts)
         self.enabled = False
         self._output_keys = tuple(o.key for o in config.safety.outputs)
+        cal = config.calibration
+        # the conversions of one float each, by signal name (inputs) and by key (outputs)
+        self._to_units = {name: (c.key, c.units_of) for name, c in cal.channels.items()}
+        self._to_volts = {c.key: (name, c.volts_of) for name, c in cal.channels.items()}
 
     # ------------------------------------------------------------------ open / close
     def open(self) -> None:
@@ -255,7 +259,14 @@ class Bridge:
             From the backend (which has written the safe values already).
         """
         sample = self.backend.read()
-        units = {k: float(v) for k, v in self.config.calibration.to_units(sample.volts).items()}
+        to_units = self._to_units
+        units: dict[str, float] = {}
+        for name, v in sample.volts.items():
+            conv = to_units.get(name)
+            if conv is None or type(v) is not float:  # the calibration's own way (or error)
+                cal = self.config.calibration
+                return sample, {k: float(u) for k, u in cal.to_units(sample.volts).items()}
+            units[conv[0]] = conv[1](v)
         return sample, units
 
     def command(self, stamp_ns: int, values: Mapping[str, Any]) -> Command:
@@ -277,10 +288,10 @@ class Bridge:
         """
         decision = self.supervisor.step(now_ns, volts=sample.volts, units=units,
                                         command=command)
-        volts = self.config.calibration.to_volts(decision.outputs)
+        volts = self._volts_of(decision.outputs)
         try:
-            self.backend.write({k: float(v) for k, v in volts.items()})
-            self.volts = {k: float(v) for k, v in volts.items()}
+            self.backend.write(dict(volts))
+            self.volts = volts
             if decision.enable != self.enabled:
                 self.backend.set_enable(decision.enable)
                 self.enabled = decision.enable
@@ -288,6 +299,18 @@ class Bridge:
         except DaqError as err:
             return self._fault(now_ns, decision, err)
         return Cycle(decision, dict(self.volts), self.enabled)
+
+    def _volts_of(self, outputs: Mapping[str, float]) -> dict[str, float]:
+        """The volts of the outputs [unit], by signal name [V] (``RigCalibration.to_volts``)."""
+        to_volts = self._to_volts
+        volts: dict[str, float] = {}
+        for key, value in outputs.items():
+            conv = to_volts.get(key)
+            if conv is None or type(value) is not float:  # the calibration's own way (or error)
+                cal = self.config.calibration
+                return {k: float(v) for k, v in cal.to_volts(outputs).items()}
+            volts[conv[0]] = conv[1](value)
+        return volts
 
     def _fault(self, now_ns: int, decision: Decision, err: DaqError) -> Cycle:
         self.write_safe()

@@ -41,8 +41,9 @@ YAML schema (``hydro_daq/config/rig_calibration.yaml`` is the thesis rig)::
 from __future__ import annotations
 
 import bisect
+import functools
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -108,17 +109,33 @@ def quantise_volts(volts: ArrayLike, *, bits: int = CARD_BITS,
     float or ndarray
         Same shape as ``volts`` [V].
     """
+    if isinstance(volts, (float, int)) and not isinstance(volts, bool):
+        return quantiser(bits=bits, range_V=tuple(range_V))(volts)
     lo = range_V[0]
     lsb = lsb_volts(bits=bits, range_V=range_V)
-    if isinstance(volts, (float, int)) and not isinstance(volts, bool):
-        if volts != volts:
-            return math.nan
-        code = min(max(round((volts - lo) / lsb), 0), 2 ** bits - 1)
-        return lo + code * lsb
     v = np.asarray(volts, dtype=np.float64)
     codes = np.clip(np.round((v - lo) / lsb), 0, 2 ** bits - 1)
     out = lo + codes * lsb
     return float(out) if out.ndim == 0 else out
+
+
+@functools.lru_cache(maxsize=16)
+def quantiser(*, bits: int = CARD_BITS, range_V: tuple[float, float] = CARD_RANGE_V
+              ) -> Callable[[float], float]:
+    """:func:`quantise_volts` of one reading [V], its constants worked out once (the
+    1 kHz loop)."""
+    lo = range_V[0]
+    lsb = lsb_volts(bits=bits, range_V=range_V)
+    top = 2 ** bits - 1
+
+    def quantise(volts: float) -> float:
+        if volts != volts:
+            return math.nan
+        code = round((volts - lo) / lsb)
+        code = 0 if code < 0 else top if code > top else code
+        return lo + code * lsb
+
+    return quantise
 
 
 def loop_current_to_volts(current_mA: ArrayLike, *, loop_mA: tuple[float, float] = (4.0, 20.0),
@@ -149,6 +166,16 @@ def _pwl_scalar(x: float, xp: tuple[float, ...], fp: tuple[float, ...]) -> float
     i = bisect.bisect_right(xp, x) - 1
     i = min(max(i, 0), len(xp) - 2)
     return fp[i] + (fp[i + 1] - fp[i]) * (x - xp[i]) / (xp[i + 1] - xp[i])
+
+
+def _pwl_function(xp: tuple[float, ...], fp: tuple[float, ...]) -> Callable[[float], float]:
+    """:func:`_pwl_scalar` through (xp, fp) as a function of one number, its constants
+    worked out once: a two-point table (every linear calibration) needs no search."""
+    if len(xp) == 2:
+        x0, f0 = xp[0], fp[0]
+        df, dx = fp[1] - fp[0], xp[1] - xp[0]
+        return lambda x: f0 + df * (x - x0) / dx
+    return functools.partial(_pwl_scalar, xp=xp, fp=fp)
 
 
 def _pwl(x: ArrayLike, xp: Array, fp: Array) -> Array | float:
@@ -294,19 +321,35 @@ class ChannelCalibration:
         return self.values[0] - self.gain * self.volts[0]
 
     # ------------------------------------------------------------------ conversions
+    @functools.cached_property
+    def units_of(self) -> Callable[[float], float]:
+        """:meth:`to_units` of one float [V] -> [unit] (a function made once: the 1 kHz loop)."""
+        return _pwl_function(self.volts, self.values)
+
+    @functools.cached_property
+    def volts_of(self) -> Callable[[float], float]:
+        """:meth:`to_volts` of one float [unit] -> [V] (a function made once: the 1 kHz loop)."""
+        return _pwl_function(*self._inverse)
+
+    @property
+    def _inverse(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """The table of :meth:`to_volts`: values increasing, their volts."""
+        xp, fp = self.values, self.volts
+        if xp[0] > xp[-1]:
+            xp, fp = xp[::-1], fp[::-1]
+        return xp, fp
+
     def to_units(self, volts: ArrayLike) -> Array | float:
         """Engineering value(s) of voltage(s) [V] -> [unit], any shape."""
         if isinstance(volts, (float, int)) and not isinstance(volts, bool):
-            return _pwl_scalar(float(volts), self.volts, self.values)
+            return self.units_of(float(volts))
         return _pwl(volts, np.asarray(self.volts), np.asarray(self.values))
 
     def to_volts(self, value: ArrayLike) -> Array | float:
         """Voltage(s) of engineering value(s) [unit] -> [V], any shape."""
-        xp, fp = self.values, self.volts
-        if xp[0] > xp[-1]:
-            xp, fp = xp[::-1], fp[::-1]
         if isinstance(value, (float, int)) and not isinstance(value, bool):
-            return _pwl_scalar(float(value), xp, fp)
+            return self.volts_of(float(value))
+        xp, fp = self._inverse
         return _pwl(value, np.asarray(xp), np.asarray(fp))
 
 

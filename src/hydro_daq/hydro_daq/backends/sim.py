@@ -38,7 +38,7 @@ from hydro_daq.calibration import (
     RigCalibration,
     default_calibration,
     loop_current_to_volts,
-    quantise_volts,
+    quantiser,
 )
 from hydro_daq.channels import ChannelMap
 from hydro_daq.errors import DaqError, overrun_error, read_timeout_error
@@ -111,8 +111,9 @@ class Transducer:
     def volts(self, true_value: float, noise: float = 0.0) -> float:
         """Terminal voltage for a true value [unit] and a noise draw (standard normal)."""
         measured = self.gain * true_value + self.offset + self.noise_std * noise
-        v = float(self.calibration.to_volts(measured))
-        s_lo, s_hi = self.calibration.signal_V
+        cal = self.calibration
+        v = cal.volts_of(measured) if type(measured) is float else float(cal.to_volts(measured))
+        s_lo, s_hi = cal.signal_V
         if self.current_loop:
             i_lo, i_hi = self.loop_mA
             current = i_lo + (v - s_lo) * (i_hi - i_lo) / (s_hi - s_lo)
@@ -206,9 +207,15 @@ class SimBackend(DaqBackend):
         self._position = position
         self._p_sum = float(p_sum)
         card_lo, card_hi = channel_map.card.range_V
-        self._clip = {c.name: (max(c.range_V[0], card_lo), min(c.range_V[1], card_hi))
-                      for c in channel_map.inputs}
+        index = _STATE_INDEX[channel_map.circuit]
+        # per input, in sample order: its plant state row and its clip range (the channel's
+        # range within the card's) [V]
+        self._inputs = tuple((c.name, index[c.name], max(c.range_V[0], card_lo),
+                              min(c.range_V[1], card_hi)) for c in channel_map.inputs)
+        self._quantise = quantiser(bits=channel_map.card.bits, range_V=channel_map.card.range_V)
         self._dt = 1.0 / channel_map.timing.sample_rate_Hz
+        self._watchdog_samples = channel_map.watchdog.timeout_s / self._dt + 1e-9
+        self._lines = frozenset(d.name for d in channel_map.digital)
         self._period_ns = channel_map.timing.period_ns
         self._drive_scale = self.params.pump_circuit.drive_command_rev_s_per_V
         self._faults: dict[str, tuple[str, float]] = {}
@@ -243,7 +250,8 @@ class SimBackend(DaqBackend):
             ``"timeout"`` or ``"overrun"`` while :meth:`fail_reads` says so (the safe
             values written first, the rig not advanced), as the nidaqmx backend.
         """
-        self._require_open("read")
+        if not self._open:
+            self._require_open("read")
         if self._read_fault:
             self.write_safe()
             if self._read_fault == "overrun":
@@ -252,8 +260,7 @@ class SimBackend(DaqBackend):
         if self._index >= 0:
             self._step_plant()
         self._index += 1
-        timeout_samples = self.channel_map.watchdog.timeout_s / self._dt
-        if self._index - self._last_pet_index > timeout_samples + 1e-9:
+        if self._index - self._last_pet_index > self._watchdog_samples:
             self.watchdog_expired = True
             self.enabled = False
         return Sample(index=self._index, time_ns=self._index * self._period_ns,
@@ -376,8 +383,7 @@ class SimBackend(DaqBackend):
         return min(max(self._outputs.get(name, 0.0), -10.0), 10.0)
 
     def _enable_of(self, line: str) -> bool:
-        names = {d.name for d in self.channel_map.digital}
-        return self.enabled if line in names else True
+        return self.enabled if line in self._lines else True
 
     def _step_plant(self) -> None:
         if self.channel_map.circuit == "pump":
@@ -399,27 +405,28 @@ class SimBackend(DaqBackend):
             self.plant.set_state(state)
 
     def _measure(self) -> dict[str, float]:
-        state = self.plant.state
-        index = _STATE_INDEX[self.channel_map.circuit]
-        names = self.channel_map.input_names
-        noise = self._rng.standard_normal(len(names))
+        state = self.plant.state.tolist()
+        noise = self._rng.standard_normal(len(self._inputs)).tolist()
+        transducers, faults, quantise = self.transducers, self._faults, self._quantise
         out: dict[str, float] = {}
-        for k, name in enumerate(names):
-            tr = self.transducers[name]
-            fault = self._faults.get(name)
-            if fault is not None and fault[0] == "offset":
-                tr = replace(tr, offset=tr.offset + fault[1])
-            if fault is not None and fault[0] == "broken_wire":
-                v = tr.broken_wire_volts()
-            elif fault is not None and fault[0] == "stuck" and math.isfinite(fault[1]):
-                v = fault[1]
+        for (name, i, lo, hi), z in zip(self._inputs, noise, strict=True):
+            tr = transducers[name]
+            fault = faults.get(name)
+            if fault is None:
+                v = tr.volts(state[i], z)
             else:
-                v = tr.volts(float(state[index[name]]), float(noise[k]))
-            lo, hi = self._clip[name]
+                kind, value = fault
+                if kind == "offset":
+                    v = replace(tr, offset=tr.offset + value).volts(state[i], z)
+                elif kind == "broken_wire":
+                    v = tr.broken_wire_volts()
+                elif kind == "stuck" and math.isfinite(value):
+                    v = value
+                else:  # stuck, frozen from this reading on
+                    v = tr.volts(state[i], z)
             v = min(max(v, lo), hi)
-            out[name] = float(quantise_volts(v, bits=self.channel_map.card.bits,
-                                             range_V=self.channel_map.card.range_V))
+            out[name] = quantise(v)
             if fault is not None and fault[0] == "stuck" and not math.isfinite(fault[1]):
-                self._faults[name] = ("stuck", out[name])  # frozen from this reading on
+                faults[name] = ("stuck", out[name])
         self._last_volts = out
         return out
