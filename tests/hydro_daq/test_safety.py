@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
+from types import MappingProxyType
 
 import pytest
 from hypothesis import given, settings
@@ -359,3 +361,25 @@ def test_random_command_sequences_never_produce_an_unsafe_output(
         prev = out
         if kind == "good":
             last_stamp = now
+
+
+_VALUE = st.floats(-60.0, 60.0) | st.sampled_from([math.nan, math.inf, "2", "two", None])
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.dictionaries(st.sampled_from([P1, P2, "spool_command_V"]), _VALUE,
+                                max_size=3), min_size=1, max_size=30))
+def test_a_command_dict_is_judged_as_any_other_mapping_of_its_values(seq: list[dict]) -> None:
+    as_dict, as_mapping = _armed(), _armed()
+    for k, values in enumerate(seq, start=1):
+        assert _step(as_dict, k * MS, values) == \
+            _step(as_mapping, k * MS, MappingProxyType(values))  # type: ignore[arg-type]
+
+
+def test_a_config_replaced_without_configure_is_the_one_judged() -> None:
+    sup = _armed()
+    narrow = OutputLimit(P1, valid=(-5.0, 5.0), limit=(-4.0, 4.0), max_rate_per_s=RATE, safe=1.0)
+    sup.config = replace(sup.config, outputs=(narrow,))  # type: ignore[arg-type]
+    d = _step(sup, MS, {P1: 6.0})
+    assert d.outputs == {P1: 1.0} and d.state == State.TRIPPED
+    assert d.events[-1].reason == Reason.COMMAND_OUT_OF_RANGE

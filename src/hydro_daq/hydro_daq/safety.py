@@ -189,6 +189,9 @@ class OutputLimit:
                               f"not finite")
 
 
+_MIN_NOW_NS = -(2 ** 63)
+
+
 def _ns(value: Any, where: str, *, minimum: int = 0) -> int:
     if isinstance(value, bool) or not hasattr(value, "__index__"):
         raise SafetyError(f"{where} = {value!r} is not an integer number of nanoseconds")
@@ -321,6 +324,27 @@ class Decision:
     commanded: bool
 
 
+class _Limits:
+    """What every step looks up in a :class:`SafetyConfig`, worked out once."""
+
+    __slots__ = ("config", "safe", "keys", "key_set", "measured", "valid", "rates", "weights")
+
+    def __init__(self, cfg: SafetyConfig) -> None:
+        self.config = cfg
+        self.safe = cfg.safe_outputs  # never changed: copied where it goes out
+        self.keys = tuple(o.key for o in cfg.outputs)
+        self.key_set = frozenset(self.keys)
+        #: the measurements checked: (key, whether it is a pressure)
+        self.measured = tuple((k, k in cfg.pressure_keys)
+                              for k in (*cfg.pressure_keys, cfg.position_key))
+        self.valid = tuple((o.key, o.valid[0], o.valid[1]) for o in cfg.outputs)
+        #: (key, limit lo, limit hi, rate limit or None, safe value)
+        self.rates = tuple((o.key, o.limit[0], o.limit[1],
+                            o.max_rate_per_s if math.isfinite(o.max_rate_per_s) else None, o.safe)
+                           for o in cfg.outputs)
+        self.weights = tuple((o.key, o.extension_weight) for o in cfg.outputs)
+
+
 class Supervisor:
     """The safety state machine (see the module docstring).
 
@@ -370,6 +394,7 @@ class Supervisor:
         cfg = self.config
         self._stuck = StuckDetector(cfg.stuck_repeats if cfg else {},
                                     cfg.stuck_span_V if cfg else {})
+        self._limits = _Limits(cfg) if cfg else None
 
     # ------------------------------------------------------------------ transitions
     def configure(self, config: SafetyConfig, now_ns: int = 0) -> Event:
@@ -484,8 +509,10 @@ class Supervisor:
         if self.state == State.UNCONFIGURED or self.config is None:
             return Decision({}, False, self.state, (), False)
         cfg = self.config
+        lim = self._limits_of(cfg)
         self.counters["steps"] += 1
-        now_ns = _ns(now_ns, "now_ns", minimum=-(2 ** 63))
+        if type(now_ns) is not int or now_ns < _MIN_NOW_NS:
+            now_ns = _ns(now_ns, "now_ns", minimum=_MIN_NOW_NS)
         faults: list[tuple[Reason, str]] = []
         if self._last_now is not None and now_ns < self._last_now:
             faults.append((Reason.CLOCK, f"time went backwards: now = {now_ns} ns < previous "
@@ -499,12 +526,13 @@ class Supervisor:
             if bad is None and command.stamp_ns != self._last_stamp:
                 self._last_stamp = int(command.stamp_ns)
                 if self.state == State.ARMED:
-                    self._held = {o.key: float(command.values[o.key]) for o in cfg.outputs}
+                    values = command.values
+                    self._held = {k: float(values[k]) for k in lim.keys}
                     self._last_accept_ns = now_ns
                     self._bad_in_row = 0
 
         commanded = False
-        outputs = cfg.safe_outputs
+        outputs = lim.safe
         if self.state == State.ARMED:
             if faults:
                 events.append(self._trip(now_ns, *faults[0]))
@@ -537,10 +565,10 @@ class Supervisor:
                     events.append(Event(now_ns, "fault_cleared"))
         self._active_faults = tuple(r for r, _ in faults)
         self._faults_ok = not faults
-        if self.state == State.ARMED:
+        enable = self.state == State.ARMED
+        if enable:
             self._prev = dict(outputs)
             self._prev_now = now_ns
-        enable = self.state == State.ARMED
         return Decision(dict(outputs), enable, self.state, tuple(events), commanded)
 
     # ------------------------------------------------------------------ checks
@@ -549,29 +577,37 @@ class Supervisor:
             raise SafetyError("the supervisor is not configured (call configure() first)")
         return self.config
 
+    def _limits_of(self, cfg: SafetyConfig) -> _Limits:
+        """The look-ups of ``cfg`` (made at configure, again if the config was replaced)."""
+        lim = self._limits
+        if lim is None or lim.config is not cfg:
+            lim = self._limits = _Limits(cfg)
+        return lim
+
     def _check_measurements(self, volts: Mapping[str, float], units: Mapping[str, float],
                             now_ns: int) -> list[tuple[Reason, str]]:
         cfg = self._config()
+        isfinite = math.isfinite
         out: list[tuple[Reason, str]] = []
         for name, threshold in cfg.wire_break_V.items():
             v = volts.get(name)
-            if v is None or not math.isfinite(v):
+            if v is None or not isfinite(v):
                 out.append((Reason.SENSOR_INVALID, f"input {name} = {v!r} V is missing or "
                                                    f"not finite"))
             elif v < threshold:
                 out.append((Reason.WIRE_BREAK, f"input {name} reads {v:.3f} V, below "
                                                f"{threshold:g} V: sensor wire broken (current "
                                                f"loop below 4 mA) or transducer failed"))
-        for key in (*cfg.pressure_keys, cfg.position_key):
+        for key, pressure in self._limits_of(cfg).measured:
             value = units.get(key)
-            if value is None or not math.isfinite(value):
+            if value is None or not isfinite(value):
                 out.append((Reason.SENSOR_INVALID, f"measurement {key} = {value!r} is missing "
                                                    f"or not finite"))
-            elif key in cfg.pressure_keys and value > cfg.max_pressure_MPa:
+            elif pressure and value > cfg.max_pressure_MPa:
                 out.append((Reason.OVER_PRESSURE, f"{key} = {value:.3f} MPa is above the limit "
                                                   f"(allowed: <= {cfg.max_pressure_MPa:g} MPa)"))
         x = units.get(cfg.position_key)
-        if x is not None and math.isfinite(x):
+        if x is not None and isfinite(x):
             prev, self._last_position = self._last_position, float(x)
             if prev is not None and abs(x - prev) > cfg.max_position_step_mm:
                 # no rod moves that far in one step: the signal went (or came back)
@@ -582,7 +618,9 @@ class Supervisor:
                     f"reading jumps back")
             if self._position_lost:
                 out.append((Reason.WIRE_BREAK, self._position_lost))
-        out.extend((Reason.SENSOR_STUCK, m) for m in self._stuck.check(volts, now_ns))
+        stuck = self._stuck.check(volts, now_ns)
+        if stuck:
+            out.extend((Reason.SENSOR_STUCK, m) for m in stuck)
         return out
 
     def _check_command(self, now_ns: int, command: Any) -> tuple[Reason, str] | None:
@@ -592,22 +630,26 @@ class Supervisor:
         if isinstance(raw_stamp, bool) or not hasattr(raw_stamp, "__index__"):
             return Reason.COMMAND_MALFORMED, f"command stamp {raw_stamp!r} is not integer ns"
         stamp = int(raw_stamp)
-        if not isinstance(values, Mapping):
+        if type(values) is not dict and not isinstance(values, Mapping):
             return Reason.COMMAND_MALFORMED, f"command values {values!r} are not a mapping"
-        keys = [o.key for o in cfg.outputs]
-        unknown = [k for k in values if k not in keys]
-        missing = [k for k in keys if k not in values]
-        if unknown or missing:
-            return (Reason.COMMAND_MALFORMED,
-                    f"command keys {sorted(values)!r} (allowed: exactly {keys!r})")
-        for o in cfg.outputs:
-            v = values[o.key]
+        lim = self._limits_of(cfg)
+        keys = lim.keys
+        # a dict whose keys are the outputs' has no unknown and no missing key
+        if type(values) is not dict or values.keys() != lim.key_set:
+            unknown = [k for k in values if k not in keys]
+            missing = [k for k in keys if k not in values]
+            if unknown or missing:
+                return (Reason.COMMAND_MALFORMED,
+                        f"command keys {sorted(values)!r} (allowed: exactly {list(keys)!r})")
+        isfinite = math.isfinite
+        for key in keys:
+            v = values[key]
             try:
                 fv = float(v)
             except (TypeError, ValueError):
-                return Reason.COMMAND_MALFORMED, f"command {o.key} = {v!r} is not a number"
-            if not math.isfinite(fv):
-                return Reason.COMMAND_NOT_FINITE, f"command {o.key} = {fv!r} is not finite"
+                return Reason.COMMAND_MALFORMED, f"command {key} = {v!r} is not a number"
+            if not isfinite(fv):
+                return Reason.COMMAND_NOT_FINITE, f"command {key} = {fv!r} is not finite"
         if self._last_stamp is not None and stamp < self._last_stamp:
             return (Reason.COMMAND_STALE, f"command stamp {stamp} ns goes backwards "
                                           f"(previous {self._last_stamp} ns)")
@@ -619,34 +661,34 @@ class Supervisor:
             return (Reason.COMMAND_STALE, f"command stamp {stamp} ns is "
                                           f"{(stamp - now_ns) / 1e6:g} ms in the future "
                                           f"(allowed: <= {cfg.max_command_lead_ns / 1e6:g} ms)")
-        for o in cfg.outputs:
-            fv = float(values[o.key])
-            if not o.valid[0] <= fv <= o.valid[1]:
-                return (Reason.COMMAND_OUT_OF_RANGE, f"command {o.key} = {fv!r} is out of range "
-                                                     f"(allowed: {o.valid[0]:g} to "
-                                                     f"{o.valid[1]:g})")
+        for key, lo, hi in lim.valid:
+            fv = float(values[key])
+            if not lo <= fv <= hi:
+                return (Reason.COMMAND_OUT_OF_RANGE, f"command {key} = {fv!r} is out of range "
+                                                     f"(allowed: {lo:g} to {hi:g})")
         return None
 
     def _limited(self, now_ns: int) -> dict[str, float]:
         """Held command clipped to the limits and rate limited from the previous output."""
-        cfg = self._config()
-        held = self._held or cfg.safe_outputs
+        lim = self._limits_of(self._config())
+        held = self._held or lim.safe
         dt = max(0, now_ns - (self._prev_now if self._prev_now is not None else now_ns)) * 1e-9
+        prev_outputs = self._prev
         out: dict[str, float] = {}
-        for o in cfg.outputs:
-            target = min(max(held[o.key], o.limit[0]), o.limit[1])
-            prev = self._prev.get(o.key, o.safe)
-            if math.isfinite(o.max_rate_per_s):
-                step = o.max_rate_per_s * dt
+        for key, lo, hi, rate, safe in lim.rates:
+            target = min(max(held[key], lo), hi)
+            prev = prev_outputs.get(key, safe)
+            if rate is not None:
+                step = rate * dt
                 target = min(max(target, prev - step), prev + step)
-            out[o.key] = min(max(target, o.limit[0]), o.limit[1])
+            out[key] = min(max(target, lo), hi)
         return out
 
     def _check_stroke(self, units: Mapping[str, float],
                       outputs: Mapping[str, float]) -> tuple[Reason, str] | None:
         cfg = self._config()
         x = float(units[cfg.position_key])
-        direction = sum(o.extension_weight * outputs[o.key] for o in cfg.outputs)
+        direction = sum([w * outputs[key] for key, w in self._limits_of(cfg).weights])
         lo, hi = cfg.stroke_limits_mm
         if x > hi and direction > 0:
             return (Reason.STROKE_LIMIT, f"position {x:.2f} mm is beyond the soft limit "

@@ -77,6 +77,9 @@ def repeat_limit(noise_std_V: float, step_V: float, *,
     return n if n <= max_repeats else None
 
 
+_ANY = (-math.inf, math.inf)  # the span of an input without one: every reading judged
+
+
 class StuckDetector:
     """Counts equal readings in a row per input (see the module docstring).
 
@@ -114,20 +117,22 @@ class StuckDetector:
         each stale or future command at its pending sample) is not counted again."""
         again = sample_ns is not None and sample_ns == self._sample_ns
         self._sample_ns = sample_ns
+        repeats, last, span = self.repeats, self._last, self.span
         out = []
         for name, limit in self.limits.items():
             v = volts.get(name)
-            lo, hi = self.span.get(name, (-math.inf, math.inf))
+            lo, hi = span.get(name, _ANY)
             if v is None or not lo < v < hi:  # NaN, missing: the wire-break check's
-                self._last.pop(name, None)
-                self.repeats[name] = 0
+                last.pop(name, None)
+                repeats[name] = 0
                 continue
-            if not again:
-                same = self._last.get(name) == v
-                self.repeats[name] = self.repeats.get(name, 0) + 1 if same else 1
-                self._last[name] = v
-            if self.repeats[name] >= limit:
-                out.append(f"input {name} read {v:.4f} V {self.repeats[name]} times in a row "
+            if again:
+                n = repeats[name]
+            else:
+                n = repeats[name] = repeats.get(name, 0) + 1 if last.get(name) == v else 1
+                last[name] = v
+            if n >= limit:
+                out.append(f"input {name} read {v:.4f} V {n} times in a row "
                            f"(a live channel of its noise: at most {limit - 1}): the sensor "
                            f"is stuck")
         return out
