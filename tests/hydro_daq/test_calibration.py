@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import bisect
 import copy
 import math
 import struct
@@ -237,6 +238,12 @@ def _bits(x: float) -> bytes:
     return struct.pack("<d", x)
 
 
+def _search(x: float, xp: tuple[float, ...], fp: tuple[float, ...]) -> float:
+    """The table's segment by search, end segments extended: the reference."""
+    i = min(max(bisect.bisect_right(xp, x) - 1, 0), len(xp) - 2)
+    return fp[i] + (fp[i + 1] - fp[i]) * (x - xp[i]) / (xp[i + 1] - xp[i])
+
+
 _READINGS = st.floats(-1e4, 1e4) | st.sampled_from([math.nan, math.inf, -math.inf, 0.0, -0.0])
 
 
@@ -252,7 +259,8 @@ def test_a_table_s_one_float_function_is_its_search_bit_for_bit(
         fp.append(fp[-1] + (-s if falling else s))
     fn = _pwl_function(xp, tuple(fp))
     for x in readings:
-        assert _bits(fn(x)) == _bits(_pwl_scalar(x, xp, tuple(fp)))
+        assert _bits(fn(x)) == _bits(_search(x, xp, tuple(fp)))
+        assert _bits(_pwl_scalar(xp, tuple(fp), x)) == _bits(_search(x, xp, tuple(fp)))
 
 
 @settings(max_examples=100, deadline=None)
@@ -264,9 +272,9 @@ def test_a_channel_s_one_float_conversions_are_its_tables_bit_for_bit(
     if xp[0] > xp[-1]:
         xp, fp = xp[::-1], fp[::-1]
     for x in readings:
-        assert _bits(cal.units_of(x)) == _bits(_pwl_scalar(x, cal.volts, cal.values))
+        assert _bits(cal.units_of(x)) == _bits(_search(x, cal.volts, cal.values))
         assert _bits(cal.to_units(x)) == _bits(cal.units_of(x))
-        assert _bits(cal.volts_of(x)) == _bits(_pwl_scalar(x, xp, fp))
+        assert _bits(cal.volts_of(x)) == _bits(_search(x, xp, fp))
         assert _bits(cal.to_volts(x)) == _bits(cal.volts_of(x))
 
 

@@ -161,10 +161,11 @@ def volts_to_loop_current(volts: ArrayLike, *, loop_mA: tuple[float, float] = (4
 
 
 # --------------------------------------------------------------------------- one channel
-def _pwl_scalar(x: float, xp: tuple[float, ...], fp: tuple[float, ...]) -> float:
+def _pwl_scalar(xp: tuple[float, ...], fp: tuple[float, ...], x: float) -> float:
     """:func:`_pwl` of one number, without numpy's per-call overhead (the 1 kHz loop)."""
     i = bisect.bisect_right(xp, x) - 1
-    i = min(max(i, 0), len(xp) - 2)
+    last = len(xp) - 2
+    i = 0 if i < 0 else last if i > last else i
     return fp[i] + (fp[i + 1] - fp[i]) * (x - xp[i]) / (xp[i + 1] - xp[i])
 
 
@@ -175,7 +176,7 @@ def _pwl_function(xp: tuple[float, ...], fp: tuple[float, ...]) -> Callable[[flo
         x0, f0 = xp[0], fp[0]
         df, dx = fp[1] - fp[0], xp[1] - xp[0]
         return lambda x: f0 + df * (x - x0) / dx
-    return functools.partial(_pwl_scalar, xp=xp, fp=fp)
+    return functools.partial(_pwl_scalar, xp, fp)
 
 
 def _pwl(x: ArrayLike, xp: Array, fp: Array) -> Array | float:

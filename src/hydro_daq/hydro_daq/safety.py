@@ -518,11 +518,11 @@ class Supervisor:
             faults.append((Reason.CLOCK, f"time went backwards: now = {now_ns} ns < previous "
                                          f"{self._last_now} ns"))
         self._last_now = now_ns if self._last_now is None else max(now_ns, self._last_now)
-        faults.extend(self._check_measurements(volts, units, now_ns))
+        faults.extend(self._check_measurements(volts, units, now_ns, lim))
 
         bad: tuple[Reason, str] | None = None
         if command is not None:
-            bad = self._check_command(now_ns, command)
+            bad = self._check_command(now_ns, command, lim)
             if bad is None and command.stamp_ns != self._last_stamp:
                 self._last_stamp = int(command.stamp_ns)
                 if self.state == State.ARMED:
@@ -533,6 +533,7 @@ class Supervisor:
 
         commanded = False
         outputs = lim.safe
+        reasons = tuple([r for r, _ in faults]) if faults else ()
         if self.state == State.ARMED:
             if faults:
                 events.append(self._trip(now_ns, *faults[0]))
@@ -549,34 +550,28 @@ class Supervisor:
                     f"no command for {(now_ns - self._last_accept_ns) / 1e6:g} ms "
                     f"(allowed: < {cfg.command_timeout_ns / 1e6:g} ms)"))
             elif self._held is not None:
-                candidate = self._limited(now_ns)
-                stroke = self._check_stroke(units, candidate)
+                candidate = self._limited(now_ns, lim)
+                stroke = self._check_stroke(units, candidate, lim)
                 if stroke is not None:
                     events.append(self._trip(now_ns, *stroke))
                 else:
                     outputs, commanded = candidate, True
         else:  # not armed: commands reach nothing; faults are reported when they change
-            reasons = tuple(r for r, _ in faults)
             if reasons != self._active_faults:
                 if faults:
                     events.append(Event(now_ns, "fault", faults[0][0],
                                         "; ".join(m for _, m in faults)))
                 else:
                     events.append(Event(now_ns, "fault_cleared"))
-        self._active_faults = tuple(r for r, _ in faults)
+        self._active_faults = reasons
         self._faults_ok = not faults
         enable = self.state == State.ARMED
         if enable:
-            self._prev = dict(outputs)
+            self._prev = outputs if commanded else dict(outputs)  # a candidate is this step's own
             self._prev_now = now_ns
         return Decision(dict(outputs), enable, self.state, tuple(events), commanded)
 
     # ------------------------------------------------------------------ checks
-    def _config(self) -> SafetyConfig:
-        if self.config is None:
-            raise SafetyError("the supervisor is not configured (call configure() first)")
-        return self.config
-
     def _limits_of(self, cfg: SafetyConfig) -> _Limits:
         """The look-ups of ``cfg`` (made at configure, again if the config was replaced)."""
         lim = self._limits
@@ -585,8 +580,8 @@ class Supervisor:
         return lim
 
     def _check_measurements(self, volts: Mapping[str, float], units: Mapping[str, float],
-                            now_ns: int) -> list[tuple[Reason, str]]:
-        cfg = self._config()
+                            now_ns: int, lim: _Limits) -> list[tuple[Reason, str]]:
+        cfg = lim.config
         isfinite = math.isfinite
         out: list[tuple[Reason, str]] = []
         for name, threshold in cfg.wire_break_V.items():
@@ -598,7 +593,7 @@ class Supervisor:
                 out.append((Reason.WIRE_BREAK, f"input {name} reads {v:.3f} V, below "
                                                f"{threshold:g} V: sensor wire broken (current "
                                                f"loop below 4 mA) or transducer failed"))
-        for key, pressure in self._limits_of(cfg).measured:
+        for key, pressure in lim.measured:
             value = units.get(key)
             if value is None or not isfinite(value):
                 out.append((Reason.SENSOR_INVALID, f"measurement {key} = {value!r} is missing "
@@ -623,8 +618,9 @@ class Supervisor:
             out.extend((Reason.SENSOR_STUCK, m) for m in stuck)
         return out
 
-    def _check_command(self, now_ns: int, command: Any) -> tuple[Reason, str] | None:
-        cfg = self._config()
+    def _check_command(self, now_ns: int, command: Any, lim: _Limits
+                       ) -> tuple[Reason, str] | None:
+        cfg = lim.config
         raw_stamp: Any = getattr(command, "stamp_ns", None)
         values = getattr(command, "values", None)
         if isinstance(raw_stamp, bool) or not hasattr(raw_stamp, "__index__"):
@@ -632,7 +628,6 @@ class Supervisor:
         stamp = int(raw_stamp)
         if type(values) is not dict and not isinstance(values, Mapping):
             return Reason.COMMAND_MALFORMED, f"command values {values!r} are not a mapping"
-        lim = self._limits_of(cfg)
         keys = lim.keys
         # a dict whose keys are the outputs' has no unknown and no missing key
         if type(values) is not dict or values.keys() != lim.key_set:
@@ -668,9 +663,8 @@ class Supervisor:
                                                      f"(allowed: {lo:g} to {hi:g})")
         return None
 
-    def _limited(self, now_ns: int) -> dict[str, float]:
+    def _limited(self, now_ns: int, lim: _Limits) -> dict[str, float]:
         """Held command clipped to the limits and rate limited from the previous output."""
-        lim = self._limits_of(self._config())
         held = self._held or lim.safe
         dt = max(0, now_ns - (self._prev_now if self._prev_now is not None else now_ns)) * 1e-9
         prev_outputs = self._prev
@@ -684,11 +678,11 @@ class Supervisor:
             out[key] = min(max(target, lo), hi)
         return out
 
-    def _check_stroke(self, units: Mapping[str, float],
-                      outputs: Mapping[str, float]) -> tuple[Reason, str] | None:
-        cfg = self._config()
+    def _check_stroke(self, units: Mapping[str, float], outputs: Mapping[str, float],
+                      lim: _Limits) -> tuple[Reason, str] | None:
+        cfg = lim.config
         x = float(units[cfg.position_key])
-        direction = sum([w * outputs[key] for key, w in self._limits_of(cfg).weights])
+        direction = sum([w * outputs[key] for key, w in lim.weights])
         lo, hi = cfg.stroke_limits_mm
         if x > hi and direction > 0:
             return (Reason.STROKE_LIMIT, f"position {x:.2f} mm is beyond the soft limit "

@@ -27,7 +27,7 @@ card's read timing out or overrunning, as NI-DAQmx's -200284 / -200279).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -107,20 +107,38 @@ class Transducer:
         if self.noise_std < 0:
             raise ParameterError(f"transducer {name}: noise_std = {self.noise_std!r} is out "
                                  f"of range (allowed: >= 0)")
+        object.__setattr__(self, "_volts", self._volts_function())
 
     def volts(self, true_value: float, noise: float = 0.0) -> float:
         """Terminal voltage for a true value [unit] and a noise draw (standard normal)."""
-        measured = self.gain * true_value + self.offset + self.noise_std * noise
+        return self._volts(true_value, noise)
+
+    def _volts_function(self) -> Callable[[float, float], float]:
+        """:meth:`volts`, its constants worked out once (every input, every sample)."""
+        gain, offset, noise_std = self.gain, self.offset, self.noise_std
         cal = self.calibration
-        v = cal.volts_of(measured) if type(measured) is float else float(cal.to_volts(measured))
-        s_lo, s_hi = cal.signal_V
+        volts_of, to_volts = cal.volts_of, cal.to_volts
+        signal_V = s_lo, s_hi = cal.signal_V
         if self.current_loop:
-            i_lo, i_hi = self.loop_mA
-            current = i_lo + (v - s_lo) * (i_hi - i_lo) / (s_hi - s_lo)
-            current = min(max(current, self.saturation_mA[0]), self.saturation_mA[1])
-            return self.loop_volts(current)
+            loop_mA = i_lo, i_hi = self.loop_mA
+            sat_lo, sat_hi = self.saturation_mA
+
+            def loop_volts(true_value: float, noise: float) -> float:
+                measured = gain * true_value + offset + noise_std * noise
+                v = volts_of(measured) if type(measured) is float else float(to_volts(measured))
+                current = i_lo + (v - s_lo) * (i_hi - i_lo) / (s_hi - s_lo)
+                current = min(max(current, sat_lo), sat_hi)
+                return float(loop_current_to_volts(current, loop_mA=loop_mA, out_V=signal_V))
+
+            return loop_volts
         lo, hi = self.saturation_V or (s_lo, s_hi)
-        return min(max(v, lo), hi)
+
+        def volts(true_value: float, noise: float) -> float:
+            measured = gain * true_value + offset + noise_std * noise
+            v = volts_of(measured) if type(measured) is float else float(to_volts(measured))
+            return min(max(v, lo), hi)
+
+        return volts
 
     def loop_volts(self, current_mA: float) -> float:
         """Converter output for a loop current [mA] -> [V]."""
