@@ -383,3 +383,43 @@ def test_a_config_replaced_without_configure_is_the_one_judged() -> None:
     d = _step(sup, MS, {P1: 6.0})
     assert d.outputs == {P1: 1.0} and d.state == State.TRIPPED
     assert d.events[-1].reason == Reason.COMMAND_OUT_OF_RANGE
+
+
+def _limited_reference(sup: Supervisor, now_ns: int) -> dict[str, float]:
+    """The held command clipped and rate limited with min / max: the reference."""
+    cfg = sup.config
+    assert cfg is not None
+    held = sup._held or cfg.safe_outputs
+    dt = max(0, now_ns - (sup._prev_now if sup._prev_now is not None else now_ns)) * 1e-9
+    out: dict[str, float] = {}
+    for o in cfg.outputs:
+        target = min(max(held[o.key], o.limit[0]), o.limit[1])
+        prev = sup._prev.get(o.key, o.safe)
+        if math.isfinite(o.max_rate_per_s):
+            step = o.max_rate_per_s * dt
+            target = min(max(target, prev - step), prev + step)
+        out[o.key] = min(max(target, o.limit[0]), o.limit[1])
+    return out
+
+
+_LEVEL = st.floats(-60.0, 60.0) | st.sampled_from([0.0, -0.0, 40.0, -40.0, 1e-300])
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.tuples(_LEVEL, _LEVEL), st.tuples(_LEVEL, _LEVEL) | st.none(),
+       st.integers(-3 * MS, 50 * MS), st.sampled_from([RATE, 1e-3, 1e9, math.inf]))
+def test_the_limited_output_is_min_max_clipping_bit_for_bit(
+        held: tuple[float, float], prev: tuple[float, float] | None, dt_ns: int,
+        rate: float) -> None:
+    outputs = tuple(replace(o, max_rate_per_s=rate) for o in _config().outputs)
+    sup = _armed(outputs=outputs)
+    sup._held = {P1: held[0], P2: held[1]}
+    sup._prev = {} if prev is None else {P1: prev[0], P2: prev[1]}
+    now = 10 * MS
+    sup._prev_now = now - dt_ns
+    assert sup._limits is not None
+    got, expected = sup._limited(now, sup._limits), _limited_reference(sup, now)
+    assert list(got) == list(expected)
+    assert [math.copysign(1.0, v) for v in got.values()] == \
+        [math.copysign(1.0, v) for v in expected.values()]
+    assert got == expected

@@ -259,6 +259,7 @@ class BridgeCycle:
         self._faults_due_ns = sim_fault_ns if sim_faults else None
         self._pending: Command | None = None  # realtime: the newest command not yet stepped
         self._pending_lock = threading.Lock()
+        self._output_names = bridge.config.channel_map.output_names
 
     # ------------------------------------------------------------------ look-ups
     @property
@@ -311,7 +312,8 @@ class BridgeCycle:
     def realtime_step(self, ns: int, rel_ns: int) -> None:
         """Realtime, the second part of :meth:`realtime_sample`: inject due faults, step
         with the newest command, write."""
-        self.maybe_inject(rel_ns)
+        if self._faults_due_ns is not None:
+            self.maybe_inject(rel_ns)
         with self._pending_lock:
             command, self._pending = self._pending, None
         self.steady.note(ns, taken=command is not None)
@@ -412,12 +414,16 @@ class BridgeCycle:
     def publish_outputs(self, ns: int) -> None:
         """Publish the volts last written and the enable; note whether they are safe."""
         bridge = self.bridge
-        volts = [bridge.volts[n] for n in bridge.config.channel_map.output_names]
-        self.hooks.publish_outputs(ns, [*volts, 1.0 if bridge.enabled else 0.0])
+        volts = bridge.volts
+        values = [volts[n] for n in self._output_names]
+        values.append(1.0 if bridge.enabled else 0.0)
+        self.hooks.publish_outputs(ns, values)
         self.record.note_outputs(bridge.outputs_safe, self.hooks.wall_ns())
 
     def handle_events(self, events: Iterable[Event]) -> None:
         """Record and log the supervisor's events; a new trip: :attr:`Hooks.new_trip`."""
+        if not events:  # most cycles
+            return
         trips = self.bridge.supervisor.counters["trips"]
         lines, new_trip = self.record.note_events(events, trips, self.hooks.wall_ns())
         for level, text in lines:

@@ -40,8 +40,9 @@ COUNTERS = ("commands_received", "commands_applied", "commands_ignored", "watchd
 def applied(cycle: Cycle, command: Command | None) -> bool:
     """Whether a new command reached the outputs in ``cycle`` (the supervisor let it
     through and neither refused it nor tripped)."""
-    refused = any(ev.kind in ("bad_command", "trip") for ev in cycle.events)
-    return cycle.decision.commanded and command is not None and not refused
+    if command is None or not cycle.decision.commanded:
+        return False
+    return not any(ev.kind in ("bad_command", "trip") for ev in cycle.events)
 
 
 @dataclass

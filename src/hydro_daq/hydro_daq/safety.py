@@ -582,10 +582,12 @@ class Supervisor:
     def _check_measurements(self, volts: Mapping[str, float], units: Mapping[str, float],
                             now_ns: int, lim: _Limits) -> list[tuple[Reason, str]]:
         cfg = lim.config
-        isfinite = math.isfinite
+        isfinite, inf = math.isfinite, math.inf
         out: list[tuple[Reason, str]] = []
         for name, threshold in cfg.wire_break_V.items():
             v = volts.get(name)
+            if v is not None and threshold <= v < inf:  # finite, above: most readings
+                continue
             if v is None or not isfinite(v):
                 out.append((Reason.SENSOR_INVALID, f"input {name} = {v!r} V is missing or "
                                                    f"not finite"))
@@ -669,13 +671,17 @@ class Supervisor:
         dt = max(0, now_ns - (self._prev_now if self._prev_now is not None else now_ns)) * 1e-9
         prev_outputs = self._prev
         out: dict[str, float] = {}
+        # min(max(x, lo), hi) as comparisons (lo <= hi, neither NaN: the same result)
         for key, lo, hi, rate, safe in lim.rates:
-            target = min(max(held[key], lo), hi)
-            prev = prev_outputs.get(key, safe)
+            target = held[key]
+            target = lo if target < lo else hi if target > hi else target
             if rate is not None:
+                prev = prev_outputs.get(key, safe)
                 step = rate * dt
-                target = min(max(target, prev - step), prev + step)
-            out[key] = min(max(target, lo), hi)
+                lo_r, hi_r = prev - step, prev + step
+                target = lo_r if target < lo_r else hi_r if target > hi_r else target
+                target = lo if target < lo else hi if target > hi else target
+            out[key] = target
         return out
 
     def _check_stroke(self, units: Mapping[str, float], outputs: Mapping[str, float],

@@ -101,6 +101,9 @@ class StuckDetector:
                  span_V: Mapping[str, tuple[float, float]] | None = None) -> None:
         self.limits = dict(limits)
         self.span = dict(span_V or {})
+        #: (input, limit, span lo, span hi) of every input checked
+        self._checks = tuple((name, limit, *self.span.get(name, _ANY))
+                             for name, limit in self.limits.items())
         self.repeats: dict[str, int] = {}
         self._last: dict[str, float] = {}
         self._sample_ns: int | None = None
@@ -117,11 +120,10 @@ class StuckDetector:
         each stale or future command at its pending sample) is not counted again."""
         again = sample_ns is not None and sample_ns == self._sample_ns
         self._sample_ns = sample_ns
-        repeats, last, span = self.repeats, self._last, self.span
+        repeats, last = self.repeats, self._last
         out = []
-        for name, limit in self.limits.items():
+        for name, limit, lo, hi in self._checks:
             v = volts.get(name)
-            lo, hi = span.get(name, _ANY)
             if v is None or not lo < v < hi:  # NaN, missing: the wire-break check's
                 last.pop(name, None)
                 repeats[name] = 0

@@ -230,6 +230,8 @@ class SimBackend(DaqBackend):
         # range within the card's) [V]
         self._inputs = tuple((c.name, index[c.name], max(c.range_V[0], card_lo),
                               min(c.range_V[1], card_hi)) for c in channel_map.inputs)
+        self._plan: tuple[tuple[str, int, float, float, Transducer,
+                                Callable[[float, float], float]], ...] = ()
         self._quantise = quantiser(bits=channel_map.card.bits, range_V=channel_map.card.range_V)
         self._dt = 1.0 / channel_map.timing.sample_rate_Hz
         self._watchdog_samples = channel_map.watchdog.timeout_s / self._dt + 1e-9
@@ -246,6 +248,10 @@ class SimBackend(DaqBackend):
         self.plant = Plant(self.params, self.channel_map.circuit, dt=self._dt,
                            p_sum=self._p_sum, position=self._position)
         self._rng = np.random.default_rng(self._seed)
+        # the measurement of a run: each input with its transducer and that one's volts
+        # (Transducer's own function unless a subclass has its own volts)
+        self._plan = tuple((*inp, tr, tr._volts if type(tr).volts is Transducer.volts else tr.volts)
+                           for inp in self._inputs for tr in (self.transducers[inp[0]],))
         self._outputs = dict(self.channel_map.safe_volts)
         self.enabled = False
         self.watchdog_expired = False
@@ -424,14 +430,13 @@ class SimBackend(DaqBackend):
 
     def _measure(self) -> dict[str, float]:
         state = self.plant.state.tolist()
-        noise = self._rng.standard_normal(len(self._inputs)).tolist()
-        transducers, faults, quantise = self.transducers, self._faults, self._quantise
+        noise = self._rng.standard_normal(len(self._plan)).tolist()
+        faults, quantise = self._faults, self._quantise
         out: dict[str, float] = {}
-        for (name, i, lo, hi), z in zip(self._inputs, noise, strict=True):
-            tr = transducers[name]
-            fault = faults.get(name)
+        for (name, i, lo, hi, tr, volts), z in zip(self._plan, noise, strict=True):
+            fault = faults.get(name) if faults else None
             if fault is None:
-                v = tr.volts(state[i], z)
+                v = volts(state[i], z)
             else:
                 kind, value = fault
                 if kind == "offset":
@@ -441,7 +446,7 @@ class SimBackend(DaqBackend):
                 elif kind == "stuck" and math.isfinite(value):
                     v = value
                 else:  # stuck, frozen from this reading on
-                    v = tr.volts(state[i], z)
+                    v = volts(state[i], z)
             v = min(max(v, lo), hi)
             out[name] = quantise(v)
             if fault is not None and fault[0] == "stuck" and not math.isfinite(fault[1]):
