@@ -9,7 +9,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from hydro_daq.backends import make_backend
-from hydro_daq.backends.sim import SimBackend
+from hydro_daq.backends.sim import SimBackend, Transducer
 from hydro_daq.calibration import default_calibration
 from hydro_daq.channels import default_channel_map
 from hydro_daq.errors import DaqError
@@ -258,3 +258,20 @@ def test_a_stuck_input_without_a_value_repeats_its_last_reading() -> None:
     last = sim.read().volts["pressure_a"]
     sim.inject_fault("pressure_a", "stuck", math.nan)
     assert {sim.read().volts["pressure_a"] for _ in range(20)} == {last}
+
+
+class _Fixed(Transducer):
+    """A transducer of its own: reads 1.25 V whatever the rod does."""
+
+    def volts(self, true_value: float, noise: float = 0.0) -> float:
+        return 1.25
+
+
+def test_a_transducer_with_its_own_volts_is_the_one_read() -> None:
+    cal = default_calibration()
+    backend = SimBackend(default_channel_map("pump"), cal,
+                         transducers={"position": _Fixed(cal["position"])})
+    backend.open()
+    volts = backend.read().volts
+    assert volts["position"] == 1.25
+    assert volts["pressure_a"] != 1.25

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -97,6 +97,7 @@ class Transducer:
     saturation_mA: tuple[float, float] = (3.8, 20.5)
     saturation_V: tuple[float, float] | None = None
     open_circuit_V: float = 0.0
+    _volts: Callable[[float, float], float] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         name = self.calibration.name
