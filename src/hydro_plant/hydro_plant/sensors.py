@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from hydro_plant.model import N_STATES
 from hydro_plant.params import RigParams
 
 __all__ = ["SensorModel", "quantise", "read_channels"]
@@ -75,6 +76,8 @@ class SensorModel:
         self._noise = np.empty((0, 6))
         self._next = 0
         self._out = np.empty(6)
+        # compile (or load from numba's cache) now, not within the first sample of a loop
+        read_channels(np.zeros(N_STATES), np.zeros(6), self.resolution, self._out)
 
     def measure(self, state: Array) -> Array:
         """Measured channels (shape (6,)) of one model state row (``N_STATES``).
