@@ -377,12 +377,11 @@ class DaqNode(TransitionReports, DirectLoop, LifecycleNode):
             cycle.lockstep_apply(loop.k * PERIOD_NS)
 
     def _on_command(self, msg: bytes) -> None:
-        ns = hi.message_stamp_ns(msg)
+        ns, _names, position, velocity, _effort = hi.stamped_joint_arrays(msg)  # decoded once
         arrived = time.monotonic_ns()
         cycle, loop = self.cycle, self.loop
         if cycle is None or loop is None:
             return
-        _names, position, velocity, _effort = hi.joint_arrays(msg)
         values, pair = command_values(self.mode, position, velocity)
         array = np.array(pair)
         if not self.lockstep:
