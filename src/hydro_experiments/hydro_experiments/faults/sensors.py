@@ -147,8 +147,11 @@ def reference_outside_stroke(ctx: Context, c: Checks) -> str:
                         duration=100.0, seed=3)
     stroke = config.params.cylinder.stroke_mm
     margin = config.law.reference_margin
-    ctx.graph(config)
+    # the probe listens before the run starts: a lockstep run reaches the trip in a
+    # fraction of a second, and a probe that matched the truth's writer after it had
+    # stopped saw none of it (once in a fresh-clone CI run)
     with ctx.probe(mode="pump", truth=True) as probe:
+        ctx.graph(config)
         probe.wait_for(lambda s: float(s.get("sample_time_s", 0)) >= OUTSIDE_RUN_S
                        or (is_tripped(s) and float(s.get("sample_time_s", 0)) > 1.0), 180,
                        f"{OUTSIDE_RUN_S:g} s of the run")
