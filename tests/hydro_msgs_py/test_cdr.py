@@ -87,13 +87,14 @@ def test_messages_builders_give_the_typed_messages_readers_read_both() -> None:
     assert hi.message_stamp_ns(raw) == hi.message_stamp_ns(typed) == 7_000_000
     assert typed.name == ["rod"] and typed.header.frame_id == hi.FRAME_ID
     assert typed.position[0] == pytest.approx(0.050) and typed.velocity[0] == pytest.approx(-3e-3)
-    assert msgs.read_estimate(raw) == msgs.read_estimate(typed)
-    assert msgs.read_estimate(raw) == pytest.approx((50.0, -3.0, 2.5))
+    assert msgs.stamped_estimate(raw) == msgs.stamped_estimate(typed)
+    assert msgs.stamped_estimate(raw)[1:] == pytest.approx((50.0, -3.0, 2.5))
     p = msgs.pressure(1_000_000, 4.0, key="chamber_a")
     assert deserialize_message(p, FluidPressure).header.frame_id == "chamber_a"
-    assert msgs.read_pressure(p) == pytest.approx(4.0)
-    assert msgs.read_pump_speeds(msgs.pump_speeds(0, 10.0, -5.0)) == pytest.approx((10.0, -5.0))
-    assert msgs.read_reference(msgs.reference(0, 1.5, "V")) == (1.5, "V")
+    assert msgs.stamped_pressure(p)[1] == pytest.approx(4.0)
+    assert (msgs.stamped_pump_speeds(msgs.pump_speeds(0, 10.0, -5.0))[1:]
+            == pytest.approx((10.0, -5.0)))
+    assert msgs.stamped_reference(msgs.reference(0, 1.5, "V"))[1:] == (1.5, "V")
     truth = deserialize_message(msgs.sim_state(0, "pump", [50.0, 1.0, 4.0, 5.0, 0.0, 3.0, 2.0]),
                                 JointState)
     assert truth.name == list(hi.STATE_JOINTS_PUMP) and math.isnan(truth.position[1])
@@ -110,7 +111,7 @@ def test_bad_bytes_are_refused_with_a_clear_error() -> None:
 def test_a_raw_callback_drops_and_counts_bytes_that_are_not_a_message() -> None:
     counts: dict[str, int] = {}
     seen = []
-    call = hi.dropping_malformed(lambda m: seen.append(hi.Messages.read_spool(m)), counts)
+    call = hi.dropping_malformed(lambda m: seen.append(hi.Messages.stamped_spool(m)[1]), counts)
     call(hi.Messages().spool(0, 2.5))
     for junk in (b"", b"\x00\x01\x00\x00", b"\x00\x01\x00\x00" + b"\xff" * 40):
         call(junk)

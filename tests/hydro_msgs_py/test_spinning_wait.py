@@ -46,7 +46,7 @@ def test_a_quiet_loop_sleeps_and_spins_the_executor_every_5_ms_without_blocking_
     wait = loop.spinning_wait(s.spin_once, lambda: False, housekeeping=s.housekeeping,
                               flush=s.flush, quiet=True)
     start = time.monotonic_ns()
-    for k in range(1, 21):  # 20 samples on time, 1 ms apart
+    for _ in range(20):  # 20 samples on time, 1 ms apart
         due = time.time_ns() + PERIOD_NS
         wait(due)
         assert time.time_ns() >= due

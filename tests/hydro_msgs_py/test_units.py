@@ -50,9 +50,10 @@ def test_the_wire_trips_are_the_messages_trips_bit_for_bit(x: float, v: float, p
     # two agree bit for bit or a lockstep graph drifts from the offline simulator
     area_b = 1963.4954084936207  # mm^2, a 50 mm bore's
     msgs, wire, ns = Messages(area_b_mm2=area_b), units.Wire, 123_000_000
-    assert msgs.read_rod_position(msgs.rod_position(ns, x)) == wire.length_mm(x)
-    assert msgs.read_pressure(msgs.pressure(ns, p, key="chamber_a")) == wire.pressure_mpa(p)
-    assert msgs.read_pump_speeds(msgs.pump_speeds(ns, x, v)) == (wire.speed_rev_s(x),
-                                                                 wire.speed_rev_s(v))
-    assert msgs.read_estimate(msgs.estimate(ns, x, v, load)) == (
-        wire.length_mm(x), wire.length_mm(v), wire.load_pressure_mpa(load, area_b))
+    assert msgs.stamped_rod_position(msgs.rod_position(ns, x)) == (ns, wire.length_mm(x))
+    assert (msgs.stamped_pressure(msgs.pressure(ns, p, key="chamber_a"))
+            == (ns, wire.pressure_mpa(p)))
+    assert (msgs.stamped_pump_speeds(msgs.pump_speeds(ns, x, v))
+            == (ns, wire.speed_rev_s(x), wire.speed_rev_s(v)))
+    assert msgs.stamped_estimate(msgs.estimate(ns, x, v, load)) == (
+        ns, wire.length_mm(x), wire.length_mm(v), wire.load_pressure_mpa(load, area_b))

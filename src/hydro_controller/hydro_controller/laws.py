@@ -228,14 +228,13 @@ class PumpLaw:
         self.volt_to_speed = params.pump_circuit.drive_command_rev_s_per_V
         lo1, hi1 = sorted(((-self.max_speed - self.n1o) / (self.gamma - 1),
                            (self.max_speed - self.n1o) / (self.gamma - 1)))
-        self._n2_range = (max(-self.max_speed - self.n2o, lo1), min(self.max_speed - self.n2o, hi1))
+        n2_range = (max(-self.max_speed - self.n2o, lo1), min(self.max_speed - self.n2o, hi1))
         self.status = LawStatus()
-        self.limits = _reference_limits(params, config)
         self.output = np.zeros(2)
         # pump_law_step's arguments after the sample's four (floats, made once)
-        self.step_args = (*(float(k) for k in self.K), *self.limits, float(self.p_static),
-                          *self._n2_range, self.gamma, float(self.n1o), float(self.n2o),
-                          config.law == "open_loop", self.volt_to_speed)
+        self.step_args = (*(float(k) for k in self.K), *_reference_limits(params, config),
+                          float(self.p_static), *n2_range, self.gamma, float(self.n1o),
+                          float(self.n2o), config.law == "open_loop", self.volt_to_speed)
 
     @classmethod
     def designed(cls, params: RigParams, config: LawConfig) -> PumpLaw:
@@ -303,11 +302,11 @@ class ValveLaw:
         self.extending = True  # gain set in use; u_{-1} = 0 >= 0 selects K_ext
         self.previous = 0.0
         self.status = LawStatus()
-        self.limits = _reference_limits(params, config)
         # valve_law_step's arguments: the gains, and after the state those made once
         self.gains = (*(float(k) for k in self.K_ext), *(float(k) for k in self.K_ret))
-        self.step_args = (float(self.dead_band), *self.limits, float(self.p_static),
-                          float(self.max_command), config.law == "open_loop")
+        self.step_args = (float(self.dead_band), *_reference_limits(params, config),
+                          float(self.p_static), float(self.max_command),
+                          config.law == "open_loop")
 
     @classmethod
     def designed(cls, params: RigParams, config: LawConfig) -> ValveLaw:

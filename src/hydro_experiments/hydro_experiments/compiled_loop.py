@@ -29,13 +29,19 @@ from numba.extending import register_jitable
 
 from hydro_controller import laws
 from hydro_estimator.compiled import kf_step, ukf_sample
+from hydro_msgs_py import units
 from hydro_msgs_py.units import Wire
 from hydro_plant.model import N_STATES, rig_step_packed
 from hydro_plant.sensors import read_channels
 
 __all__ = ["pump_samples", "valve_samples"]
 
-register_jitable(laws.clamp_reference)  # called by both laws' samples
+# the plain functions the compiled ones below call: the laws' shared clamp, and the
+# unit conversions Wire's trips are made of
+for _function in (laws.clamp_reference, units.mm_to_m, units.m_to_mm,
+                  units.gauge_mpa_to_absolute_pa, units.absolute_pa_to_gauge_mpa,
+                  units.rev_s_to_rad_s, units.rad_s_to_rev_s):
+    register_jitable(_function)
 _pump_law = njit(cache=True)(laws.pump_law_step)
 _valve_law = njit(cache=True)(laws.valve_law_step)
 _length_mm = njit(cache=True)(Wire.length_mm)

@@ -138,7 +138,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     def on_sample(msg: JointState) -> None:
         ns = hi.stamp_ns(msg.header.stamp)
         if args.law == "flood":  # a controller's answer to every sample, and more
-            x_mm = msgs.read_rod_position(msg)
+            x_mm = msgs.stamped_rod_position(msg)[1]
             with publishing:
                 newest[:] = [ns, x_mm, time.monotonic()]
                 pub.publish(flood_command(ns, x_mm, 0))
@@ -148,7 +148,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             out = (msgs.pump_speeds(ns, 0.0, 0.0) if args.mode == "pump"
                    else msgs.spool(ns, 0.0))
         else:
-            x_mm = msgs.read_rod_position(msg)
+            x_mm = msgs.stamped_rod_position(msg)[1]
             command = law.command(ref_mm, x_mm, 0.0, 0.0)
             out = (msgs.pump_speeds(ns, command[0], command[1]) if args.mode == "pump"
                    else msgs.spool(ns, command))

@@ -333,8 +333,8 @@ class Messages:
         return enc.encode(ns, [float(v) for v in volts])
 
     # ---------------------------------------------------------------- readers
-    # (each takes a typed message or its serialized bytes; ``stamped_*``: with the header
-    # stamp [ns] first, the message decoded once)
+    # (each takes a typed message or its serialized bytes and returns the header stamp
+    # [ns] first, then the values: the message decoded once)
     @staticmethod
     def stamped_rod_position(msg: JointState | bytes) -> tuple[int, float]:
         """(stamp, [mm]); NaN if the message does not carry the rod's position."""
@@ -379,35 +379,6 @@ class Messages:
         if len(position) < 1 or len(velocity) < 1 or len(effort) < 1:
             return ns, math.nan, math.nan, math.nan
         return ns, m_to_mm(position[0]), m_to_mm(velocity[0]), effort[0] / self.area_b
-
-    @classmethod
-    def read_rod_position(cls, msg: JointState | bytes) -> float:
-        """[mm] (:meth:`stamped_rod_position` without the stamp)."""
-        return cls.stamped_rod_position(msg)[1]
-
-    @classmethod
-    def read_pressure(cls, msg: FluidPressure | bytes) -> float:
-        """Gauge [MPa] (:meth:`stamped_pressure` without the stamp)."""
-        return cls.stamped_pressure(msg)[1]
-
-    @classmethod
-    def read_pump_speeds(cls, msg: JointState | bytes) -> tuple[float, float]:
-        """[rev/s] of pump_1, pump_2 (:meth:`stamped_pump_speeds` without the stamp)."""
-        return cls.stamped_pump_speeds(msg)[1:]
-
-    @classmethod
-    def read_spool(cls, msg: JointState | bytes) -> float:
-        """[V] (:meth:`stamped_spool` without the stamp)."""
-        return cls.stamped_spool(msg)[1]
-
-    @classmethod
-    def read_reference(cls, msg: JointState | bytes) -> tuple[float, str]:
-        """(value, unit) (:meth:`stamped_reference` without the stamp)."""
-        return cls.stamped_reference(msg)[1:]
-
-    def read_estimate(self, msg: JointState | bytes) -> tuple[float, float, float]:
-        """(x [mm], v [mm/s], p_load [MPa]) (:meth:`stamped_estimate` without the stamp)."""
-        return self.stamped_estimate(msg)[1:]
 
 
 def diagnostics(ns: int, name: str, level: bytes, message: str,

@@ -104,28 +104,23 @@ class Wire:
     the identity in floating point); the offline simulator passes its values through
     these at the same points, so a lockstep graph and ``hydro simulate`` give the same
     numbers. :class:`hydro_msgs_py.interface.Messages` converts with the functions of
-    this module; each trip here is those two functions' operations in one expression
-    (one call a value in the offline loop, not three), the trip through the messages
-    bit for bit (tested).
+    this module, which makes both sides the same arithmetic.
     """
 
     @staticmethod
     def length_mm(x: float) -> float:
-        """A position [mm] or velocity [mm/s] through a JointState in m or m/s:
-        ``m_to_mm(mm_to_m(x))``."""
-        return x * M_PER_MM / M_PER_MM
+        """A position [mm] or velocity [mm/s] through a JointState in m or m/s."""
+        return m_to_mm(mm_to_m(x))
 
     @staticmethod
     def pressure_mpa(p: float) -> float:
-        """A gauge pressure [MPa] through a FluidPressure (absolute Pa):
-        ``absolute_pa_to_gauge_mpa(gauge_mpa_to_absolute_pa(p))``."""
-        return (p * PA_PER_MPA + AMBIENT_PA - AMBIENT_PA) / PA_PER_MPA
+        """A gauge pressure [MPa] through a FluidPressure (absolute Pa)."""
+        return absolute_pa_to_gauge_mpa(gauge_mpa_to_absolute_pa(p))
 
     @staticmethod
     def speed_rev_s(n: float) -> float:
-        """A pump speed [rev/s] through a JointState velocity in rad/s:
-        ``rad_s_to_rev_s(rev_s_to_rad_s(n))``."""
-        return n * RAD_S_PER_REV_S / RAD_S_PER_REV_S
+        """A pump speed [rev/s] through a JointState velocity in rad/s."""
+        return rad_s_to_rev_s(rev_s_to_rad_s(n))
 
     @staticmethod
     def load_pressure_mpa(p_load: float, area_b_mm2: float) -> float:
